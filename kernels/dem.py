@@ -1,0 +1,841 @@
+"""All DEM step and rebuild kernels (one Warp module, so CI compiles it once).
+
+Layout conventions
+- Per-particle arrays are in *storage order*, which the rebuild re-sorts along the cell grid;
+  `particle_id[i]` is the persistent id of storage slot i. History is keyed by persistent ids.
+- Per-slot tables (neighbours, pair springs, wall springs) are 2D arrays of shape
+  (slots, n_particles), so that consecutive threads read consecutive addresses on the GPU.
+- Positions are float64 (`wp.vec3d`); velocities, forces, torques and springs are float32.
+- Runtime parameters (dt, mesh angular velocity) are read from device arrays, so a captured
+  CUDA graph never replays a stale scalar.
+
+Flags (int32 array `flags`): FLAG_REBUILD asks for a neighbour-list rebuild; the other
+entries are error conditions, set to 1 (plain stores: every writer writes the same value)
+and read by the host every `check_every` steps.
+"""
+
+from typing import Any
+
+import warp as wp
+
+from .contact_law import coulomb_cap, hertz_normal_force, hertz_tangential_coefficients, tangential_spring_update
+from .geometry import closest_point_triangle, rotate_about_axis
+
+FLAG_REBUILD = wp.constant(0)
+ERR_NEIGHBOR_OVERFLOW = wp.constant(1)
+ERR_MESH_CANDIDATE_OVERFLOW = wp.constant(2)
+ERR_NEAR_MESH_OVERFLOW = wp.constant(3)
+ERR_MESH_CONTACT_OVERFLOW = wp.constant(4)
+ERR_NAN = wp.constant(5)
+ERR_LOST = wp.constant(6)
+ERR_OVERLAP = wp.constant(7)
+NUM_FLAGS = 8
+
+WALL_PLANE = wp.constant(0)
+WALL_CYLINDER_INSIDE = wp.constant(1)
+WALL_CYLINDER_OUTSIDE = wp.constant(2)
+
+
+@wp.struct
+class PairMaterial:
+    """Per material-pair tables, flattened [mat_i * n_materials + mat_j]."""
+
+    n_materials: int
+    y_eff: wp.array(dtype=float)  # Y* [Pa]
+    g_eff: wp.array(dtype=float)  # G* [Pa]
+    beta: wp.array(dtype=float)  # ln(e)/sqrt(ln(e)^2 + pi^2) [-]
+    mu: wp.array(dtype=float)  # Coulomb friction [-]
+
+
+@wp.struct
+class CellGrid:
+    """Dense cell grid over a box; particles outside are clamped into the border cells."""
+
+    lo: wp.vec3d  # [m]
+    inv_cell: wp.float64  # [1/m]
+    dims: wp.vec3i
+
+
+# ----------------------------------------------------------------------------------------
+# Clock, mesh kinematics and integration
+# ----------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def advance_clock(
+    dt: wp.array(dtype=wp.float64),
+    time: wp.array(dtype=wp.float64),
+    step: wp.array(dtype=wp.int64),
+    force_rebuild_every: int,
+    mesh_omega: wp.array(dtype=wp.float64),
+    mesh_velocity: wp.array(dtype=wp.vec3d),
+    mesh_angle: wp.array(dtype=wp.float64),
+    mesh_offset: wp.array(dtype=wp.vec3d),
+    mesh_force: wp.array(dtype=wp.vec3d),
+    mesh_torque: wp.array(dtype=wp.vec3d),
+    wall_force: wp.array(dtype=wp.vec3d),
+    flags: wp.array(dtype=wp.int32),
+):
+    """One thread: advance time, the prescribed mesh motion, and clear the force reductions."""
+    h = dt[0]
+    time[0] = time[0] + h
+    step[0] = step[0] + wp.int64(1)
+    if force_rebuild_every > 0:
+        if step[0] % wp.int64(force_rebuild_every) == wp.int64(0):
+            flags[FLAG_REBUILD] = 1
+    for m in range(mesh_angle.shape[0]):
+        mesh_angle[m] = mesh_angle[m] + mesh_omega[m] * h
+        mesh_offset[m] = mesh_offset[m] + mesh_velocity[m] * h
+        mesh_force[m] = wp.vec3d(0.0, 0.0, 0.0)
+        mesh_torque[m] = wp.vec3d(0.0, 0.0, 0.0)
+    for w in range(wall_force.shape[0]):
+        wall_force[w] = wp.vec3d(0.0, 0.0, 0.0)
+
+
+@wp.kernel
+def update_mesh_vertices(
+    vertex_local: wp.array(dtype=wp.vec3d),
+    vertex_mesh: wp.array(dtype=wp.int32),
+    mesh_pivot: wp.array(dtype=wp.vec3d),
+    mesh_axis: wp.array(dtype=wp.vec3d),
+    mesh_angle: wp.array(dtype=wp.float64),
+    mesh_offset: wp.array(dtype=wp.vec3d),
+    vertex_at_build: wp.array(dtype=wp.vec3d),
+    half_skin_sq: wp.float64,
+    vertex_world: wp.array(dtype=wp.vec3d),
+    flags: wp.array(dtype=wp.int32),
+):
+    """World position of each vertex: pivot + offset + R(axis, angle) (local - pivot)."""
+    v = wp.tid()
+    m = vertex_mesh[v]
+    p = mesh_pivot[m]
+    xw = p + mesh_offset[m] + rotate_about_axis(vertex_local[v] - p, mesh_axis[m], mesh_angle[m])
+    vertex_world[v] = xw
+    d = xw - vertex_at_build[v]
+    if wp.dot(d, d) > half_skin_sq:
+        flags[FLAG_REBUILD] = 1
+
+
+@wp.kernel
+def integrate_begin(
+    inv_mass: wp.array(dtype=float),
+    inv_inertia: wp.array(dtype=float),
+    gravity: wp.vec3,
+    damping: float,
+    dt: wp.array(dtype=wp.float64),
+    x_at_build: wp.array(dtype=wp.vec3d),
+    half_skin_sq: wp.float64,
+    check_domain: int,
+    domain_lo: wp.vec3d,
+    domain_hi: wp.vec3d,
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    f_ext: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+):
+    """Velocity Verlet, first half: v += a dt/2, w += alpha dt/2, x += v dt.
+
+    a = (f + f_ext)/m + g - damping v. Particles with inv_mass = 0 are fixed.
+    Sets FLAG_REBUILD when the particle moved more than half the skin since the last build.
+    """
+    i = wp.tid()
+    im = inv_mass[i]
+    if im == 0.0:
+        return
+    h = float(dt[0])
+    vi = v[i]
+    wi = w[i]
+    vi = vi + ((f[i] + f_ext[i]) * im + gravity - damping * vi) * (0.5 * h)
+    wi = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
+    xi = x[i] + wp.vec3d(vi) * wp.float64(h)
+    v[i] = vi
+    w[i] = wi
+    x[i] = xi
+    if not (wp.isfinite(xi) and wp.isfinite(vi) and wp.isfinite(wi)):
+        flags[ERR_NAN] = 1
+    if check_domain != 0:
+        for k in range(3):
+            if xi[k] < domain_lo[k] or xi[k] > domain_hi[k]:
+                flags[ERR_LOST] = 1
+    d = xi - x_at_build[i]
+    if wp.dot(d, d) > half_skin_sq:
+        flags[FLAG_REBUILD] = 1
+
+
+@wp.kernel
+def integrate_end(
+    inv_mass: wp.array(dtype=float),
+    inv_inertia: wp.array(dtype=float),
+    gravity: wp.vec3,
+    damping: float,
+    dt: wp.array(dtype=wp.float64),
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    f_ext: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+):
+    """Velocity Verlet, second half: v += a dt/2 with the new forces."""
+    i = wp.tid()
+    im = inv_mass[i]
+    if im == 0.0:
+        return
+    h = float(dt[0])
+    vi = v[i]
+    wi = w[i]
+    v[i] = vi + ((f[i] + f_ext[i]) * im + gravity - damping * vi) * (0.5 * h)
+    w[i] = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
+
+
+# ----------------------------------------------------------------------------------------
+# Rebuild: cell sort, particle permutation, neighbour list, history remap, mesh candidates
+# ----------------------------------------------------------------------------------------
+
+
+@wp.func
+def cell_coord(grid: CellGrid, x: wp.vec3d):
+    q = (x - grid.lo) * grid.inv_cell
+    ix = wp.clamp(int(wp.floor(q[0])), 0, grid.dims[0] - 1)
+    iy = wp.clamp(int(wp.floor(q[1])), 0, grid.dims[1] - 1)
+    iz = wp.clamp(int(wp.floor(q[2])), 0, grid.dims[2] - 1)
+    return wp.vec3i(ix, iy, iz)
+
+
+@wp.func
+def cell_key(grid: CellGrid, c: wp.vec3i, reverse: int):
+    key = c[0] + grid.dims[0] * (c[1] + grid.dims[1] * c[2])
+    if reverse != 0:
+        key = grid.dims[0] * grid.dims[1] * grid.dims[2] - 1 - key
+    return key
+
+
+@wp.kernel
+def compute_cell_keys(
+    grid: CellGrid,
+    x: wp.array(dtype=wp.vec3d),
+    sort_reverse: wp.array(dtype=wp.int32),
+    keys: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    keys[i] = cell_key(grid, cell_coord(grid, x[i]), sort_reverse[0])
+    values[i] = i
+
+
+@wp.kernel
+def cell_ranges(keys: wp.array(dtype=wp.int32), n: int, cell_start: wp.array(dtype=wp.int32), cell_end: wp.array(dtype=wp.int32)):
+    """Start/end of each occupied cell in the sorted key array (empty cells stay 0, 0)."""
+    k = wp.tid()
+    key = keys[k]
+    if k == 0:
+        cell_start[key] = k
+    elif keys[k - 1] != key:
+        cell_start[key] = k
+    if k == n - 1:
+        cell_end[key] = k + 1
+    elif keys[k + 1] != key:
+        cell_end[key] = k + 1
+
+
+@wp.kernel
+def stash_pair_history(
+    perm: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    stash_count: wp.array(dtype=wp.int32),
+    stash_partner: wp.array2d(dtype=wp.int32),
+    stash_spring: wp.array2d(dtype=wp.vec3),
+):
+    """Before re-sorting: copy each particle's non-zero springs, keyed by the partner's
+    persistent id, into the new storage slot k (old slot perm[k])."""
+    k = wp.tid()
+    p = perm[k]
+    count = int(0)
+    for s in range(nbr_count[p]):
+        spring = pair_spring[s, p]
+        if wp.length_sq(spring) > 0.0:
+            stash_partner[count, k] = particle_id[nbr_index[s, p]]
+            stash_spring[count, k] = spring
+            count += 1
+    stash_count[k] = count
+
+
+@wp.kernel
+def gather_1d(src: wp.array(dtype=Any), perm: wp.array(dtype=wp.int32), dst: wp.array(dtype=Any)):
+    k = wp.tid()
+    dst[k] = src[perm[k]]
+
+
+@wp.kernel
+def gather_cols(src: wp.array2d(dtype=Any), perm: wp.array(dtype=wp.int32), dst: wp.array2d(dtype=Any)):
+    s, k = wp.tid()
+    dst[s, k] = src[s, perm[k]]
+
+
+# Explicit overloads, declared here so the module is complete at import and compiles once.
+for _t in (wp.vec3d, wp.vec3, wp.float32, wp.int32):
+    wp.overload(gather_1d, {"src": wp.array(dtype=_t), "perm": wp.array(dtype=wp.int32), "dst": wp.array(dtype=_t)})
+for _t in (wp.vec3, wp.int32):
+    wp.overload(gather_cols, {"src": wp.array2d(dtype=_t), "perm": wp.array(dtype=wp.int32), "dst": wp.array2d(dtype=_t)})
+
+
+@wp.kernel
+def build_neighbors(
+    grid: CellGrid,
+    x: wp.array(dtype=wp.vec3d),
+    radius: wp.array(dtype=float),
+    skin: wp.float64,
+    sort_reverse: wp.array(dtype=wp.int32),
+    cell_start: wp.array(dtype=wp.int32),
+    cell_end: wp.array(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    flags: wp.array(dtype=wp.int32),
+):
+    """Full (both-way) Verlet list: all j != i with |x_i - x_j| < r_i + r_j + skin."""
+    i = wp.tid()
+    xi = x[i]
+    ri = wp.float64(radius[i])
+    c = cell_coord(grid, xi)
+    capacity = nbr_index.shape[0]
+    rev = sort_reverse[0]
+    count = int(0)
+    for dz in range(-1, 2):
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                cc = wp.vec3i(c[0] + dx, c[1] + dy, c[2] + dz)
+                if cc[0] >= 0 and cc[0] < grid.dims[0] and cc[1] >= 0 and cc[1] < grid.dims[1] and cc[2] >= 0 and cc[2] < grid.dims[2]:
+                    key = cell_key(grid, cc, rev)
+                    for j in range(cell_start[key], cell_end[key]):
+                        if j != i:
+                            d = xi - x[j]
+                            cut = ri + wp.float64(radius[j]) + skin
+                            if wp.dot(d, d) < cut * cut:
+                                if count < capacity:
+                                    nbr_index[count, i] = j
+                                count += 1
+    if count > capacity:
+        flags[ERR_NEIGHBOR_OVERFLOW] = 1
+        count = capacity
+    nbr_count[i] = count
+
+
+@wp.kernel
+def remap_pair_history(
+    particle_id: wp.array(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    stash_count: wp.array(dtype=wp.int32),
+    stash_partner: wp.array2d(dtype=wp.int32),
+    stash_spring: wp.array2d(dtype=wp.vec3),
+    pair_spring: wp.array2d(dtype=wp.vec3),
+):
+    """After the new list is built: put each stashed spring into the slot of its partner."""
+    i = wp.tid()
+    ns = stash_count[i]
+    for s in range(nbr_count[i]):
+        pid = particle_id[nbr_index[s, i]]
+        spring = wp.vec3(0.0)
+        for q in range(ns):
+            if stash_partner[q, i] == pid:
+                spring = stash_spring[q, i]
+        pair_spring[s, i] = spring
+
+
+@wp.kernel
+def mesh_bounds(
+    mesh_vertex_start: wp.array(dtype=wp.int32),
+    vertex_world: wp.array(dtype=wp.vec3d),
+    mesh_lo: wp.array(dtype=wp.vec3d),
+    mesh_hi: wp.array(dtype=wp.vec3d),
+):
+    m = wp.tid()
+    lo = vertex_world[mesh_vertex_start[m]]
+    hi = lo
+    for v in range(mesh_vertex_start[m], mesh_vertex_start[m + 1]):
+        p = vertex_world[v]
+        lo = wp.min(lo, p)
+        hi = wp.max(hi, p)
+    mesh_lo[m] = lo
+    mesh_hi[m] = hi
+
+
+@wp.func
+def point_triangle_distance_sq(p: wp.vec3d, tri: wp.vec3i, vertex_world: wp.array(dtype=wp.vec3d)):
+    cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    d = p - cp
+    return wp.dot(d, d)
+
+
+@wp.kernel
+def build_mesh_candidates(
+    x: wp.array(dtype=wp.vec3d),
+    radius: wp.array(dtype=float),
+    skin: wp.float64,
+    mesh_tri_start: wp.array(dtype=wp.int32),
+    mesh_lo: wp.array(dtype=wp.vec3d),
+    mesh_hi: wp.array(dtype=wp.vec3d),
+    tri_indices: wp.array(dtype=wp.vec3i),
+    vertex_world: wp.array(dtype=wp.vec3d),
+    near_count: wp.array(dtype=wp.int32),
+    near_particle: wp.array(dtype=wp.int32),
+    near_ntris: wp.array(dtype=wp.int32),
+    near_tris: wp.array2d(dtype=wp.int32),
+    flags: wp.array(dtype=wp.int32),
+):
+    """Particles within r + skin of some triangle get a slot in the near-mesh list with the
+    triangles they may touch before the next rebuild (only beads near a mesh pay for it)."""
+    i = wp.tid()
+    xi = x[i]
+    reach = wp.float64(radius[i]) + skin
+    reach_sq = reach * reach
+    pad = wp.vec3d(reach, reach, reach)
+    count = int(0)
+    for m in range(mesh_lo.shape[0]):
+        lo = mesh_lo[m] - pad
+        hi = mesh_hi[m] + pad
+        if xi[0] >= lo[0] and xi[0] <= hi[0] and xi[1] >= lo[1] and xi[1] <= hi[1] and xi[2] >= lo[2] and xi[2] <= hi[2]:
+            for t in range(mesh_tri_start[m], mesh_tri_start[m + 1]):
+                if point_triangle_distance_sq(xi, tri_indices[t], vertex_world) < reach_sq:
+                    count += 1
+    if count == 0:
+        return
+    slot = wp.atomic_add(near_count, 0, 1)
+    if slot >= near_particle.shape[0]:
+        flags[ERR_NEAR_MESH_OVERFLOW] = 1
+        return
+    capacity = near_tris.shape[0]
+    if count > capacity:
+        flags[ERR_MESH_CANDIDATE_OVERFLOW] = 1
+    near_particle[slot] = i
+    written = int(0)
+    for m in range(mesh_lo.shape[0]):
+        lo = mesh_lo[m] - pad
+        hi = mesh_hi[m] + pad
+        if xi[0] >= lo[0] and xi[0] <= hi[0] and xi[1] >= lo[1] and xi[1] <= hi[1] and xi[2] >= lo[2] and xi[2] <= hi[2]:
+            for t in range(mesh_tri_start[m], mesh_tri_start[m + 1]):
+                if point_triangle_distance_sq(xi, tri_indices[t], vertex_world) < reach_sq:
+                    if written < capacity:
+                        near_tris[written, slot] = t
+                    written += 1
+    near_ntris[slot] = wp.min(written, capacity)
+
+
+@wp.kernel
+def finish_rebuild(
+    x: wp.array(dtype=wp.vec3d),
+    x_at_build: wp.array(dtype=wp.vec3d),
+):
+    i = wp.tid()
+    x_at_build[i] = x[i]
+
+
+@wp.kernel
+def finish_rebuild_flags(
+    flags: wp.array(dtype=wp.int32),
+    rebuild_count: wp.array(dtype=wp.int32),
+    alternate_sort: int,
+    sort_reverse: wp.array(dtype=wp.int32),
+):
+    flags[FLAG_REBUILD] = 0
+    rebuild_count[0] = rebuild_count[0] + 1
+    if alternate_sort != 0:
+        sort_reverse[0] = 1 - sort_reverse[0]
+
+
+# ----------------------------------------------------------------------------------------
+# Forces
+# ----------------------------------------------------------------------------------------
+
+
+@wp.func
+def wall_gap(kind: int, point: wp.vec3d, axis: wp.vec3d, wall_radius: wp.float64, xi: wp.vec3d):
+    """Distance [m] from the particle centre to an analytic wall and the unit normal from the
+    wall towards the centre."""
+    if kind == WALL_PLANE:
+        return wp.dot(xi - point, axis), wp.vec3(axis)
+    rel = xi - point
+    radial = rel - axis * wp.dot(rel, axis)
+    rho = wp.length(radial)
+    if rho == wp.float64(0.0):
+        return wall_radius, wp.vec3(0.0)
+    u = wp.vec3(radial / rho)
+    if kind == WALL_CYLINDER_INSIDE:
+        return wall_radius - rho, -u
+    return rho - wall_radius, u
+
+
+@wp.func
+def wall_contact(
+    delta: float,
+    n: wp.vec3,
+    vi: wp.vec3,
+    wi: wp.vec3,
+    wall_v: wp.vec3,
+    ri: float,
+    mi: float,
+    y_eff: float,
+    g_eff: float,
+    beta: float,
+    mu: float,
+    spring: wp.vec3,
+    h: float,
+):
+    """Force [N] and torque [N m] on a particle from a wall (R* = r, m* = m), with the new spring.
+
+    The lever arm is r - delta, the distance from the centre to the wall surface, so that the
+    torque on the wall about any point balances the particle's force and torque exactly."""
+    c = ri - delta
+    vr = vi - wall_v
+    vn = wp.dot(vr, n)
+    vt = vr - n * vn
+    vtr = vt + wp.cross(n, wi * c)
+    fn = hertz_normal_force(delta, vn, y_eff, ri, mi, beta)
+    kt, gamma_t = hertz_tangential_coefficients(delta, g_eff, ri, mi, beta)
+    s = tangential_spring_update(spring, vtr, n, h)
+    ft, s = coulomb_cap(s, vtr, fn, kt, gamma_t, mu)
+    force = n * fn + ft
+    tq = -c * wp.cross(n, ft)
+    return force, tq, s
+
+
+@wp.kernel
+def particle_forces(
+    # model
+    radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    wall_material: wp.array(dtype=wp.int32),
+    max_overlap_fraction: float,
+    dt: wp.array(dtype=wp.float64),
+    # state in
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    # state in/out
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    wall_spring: wp.array2d(dtype=wp.vec3),
+    # out
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    wall_force: wp.array(dtype=wp.vec3d),
+    flags: wp.array(dtype=wp.int32),
+):
+    """One thread per particle gathers its particle-particle and analytic-wall forces.
+
+    Each pair is evaluated in a canonical orientation (a = lower persistent id), so both
+    partners compute bitwise the same force and spring: Newton's third law holds exactly and
+    the sum is deterministic without atomics. Springs are stored in that orientation."""
+    i = wp.tid()
+    h = float(dt[0])
+    pid_i = particle_id[i]
+    fsum = wp.vec3(0.0)
+    tsum = wp.vec3(0.0)
+    nm = pairs.n_materials
+    for s in range(nbr_count[i]):
+        j = nbr_index[s, i]
+        a = i
+        b = j
+        if particle_id[j] < pid_i:
+            a = j
+            b = i
+        d = x[a] - x[b]
+        ra = radius[a]
+        rb = radius[b]
+        rsum = wp.float64(ra) + wp.float64(rb)
+        dist_sq = wp.dot(d, d)
+        if dist_sq < rsum * rsum:
+            dist = wp.sqrt(dist_sq)
+            delta = float(rsum - dist)
+            n = wp.vec3(d / dist)
+            if delta > max_overlap_fraction * (ra + rb):
+                flags[ERR_OVERLAP] = 1
+            k = material[a] * nm + material[b]
+            r_eff = ra * rb / (ra + rb)
+            m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
+            vr = v[a] - v[b]
+            vn = wp.dot(vr, n)
+            vt = vr - n * vn
+            ca = ra - 0.5 * delta
+            cb = rb - 0.5 * delta
+            vtr = vt + wp.cross(n, w[a] * ca + w[b] * cb)
+            beta = pairs.beta[k]
+            fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
+            kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
+            spring = tangential_spring_update(pair_spring[s, i], vtr, n, h)
+            ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
+            pair_spring[s, i] = spring
+            nxft = wp.cross(n, ft)
+            if a == i:
+                fsum = fsum + n * fn + ft
+                tsum = tsum - ca * nxft
+            else:
+                fsum = fsum - n * fn - ft
+                tsum = tsum - cb * nxft
+        else:
+            pair_spring[s, i] = wp.vec3(0.0)
+
+    xi = x[i]
+    ri = radius[i]
+    vi = v[i]
+    wi = w[i]
+    im = inv_mass[i]
+    mi = float(0.0)
+    if im > 0.0:
+        mi = 1.0 / im
+    for wl in range(wall_kind.shape[0]):
+        gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
+        delta = ri - float(gap)
+        if delta > 0.0 and im > 0.0:
+            if delta > max_overlap_fraction * 2.0 * ri:
+                flags[ERR_OVERLAP] = 1
+            k = material[i] * nm + wall_material[wl]
+            force, tq, spring = wall_contact(
+                delta, n, vi, wi, wp.vec3(0.0), ri, mi, pairs.y_eff[k], pairs.g_eff[k], pairs.beta[k], pairs.mu[k], wall_spring[wl, i], h
+            )
+            wall_spring[wl, i] = spring
+            fsum = fsum + force
+            tsum = tsum + tq
+            wp.atomic_add(wall_force, wl, -wp.vec3d(force))
+        else:
+            wall_spring[wl, i] = wp.vec3(0.0)
+    f[i] = fsum
+    torque[i] = tsum
+
+
+@wp.func
+def feature_key(
+    t: int,
+    region: int,
+    tri_indices: wp.array(dtype=wp.vec3i),
+    tri_edges: wp.array(dtype=wp.vec3i),
+    tri_group: wp.array(dtype=wp.int32),
+    edge_group: wp.array(dtype=wp.int32),
+    vertex_group: wp.array(dtype=wp.int32),
+    n_groups: int,
+    n_edges: int,
+):
+    """History key of a contact: the flat-face group for a face, or for an edge or vertex
+    inside a flat face (so a bead sliding across coplanar triangles keeps its spring);
+    otherwise a unique id of the sharp edge or corner."""
+    if region == 0:
+        return tri_group[t]
+    if region < 4:
+        e = tri_edges[t][region - 1]
+        g = edge_group[e]
+        if g >= 0:
+            return g
+        return n_groups + e
+    vtx = tri_indices[t][region - 4]
+    g = vertex_group[vtx]
+    if g >= 0:
+        return g
+    return n_groups + n_edges + vtx
+
+
+@wp.func
+def region_of(p: wp.vec3d, t: int, tri_indices: wp.array(dtype=wp.vec3i), vertex_world: wp.array(dtype=wp.vec3d)):
+    tri = tri_indices[t]
+    cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    return region
+
+
+@wp.kernel
+def mesh_forces(
+    # model
+    radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    tri_indices: wp.array(dtype=wp.vec3i),
+    tri_edges: wp.array(dtype=wp.vec3i),
+    tri_group: wp.array(dtype=wp.int32),
+    tri_mesh: wp.array(dtype=wp.int32),
+    edge_tris: wp.array(dtype=wp.vec2i),
+    edge_group: wp.array(dtype=wp.int32),
+    vertex_group: wp.array(dtype=wp.int32),
+    vertex_tri_start: wp.array(dtype=wp.int32),
+    vertex_tris: wp.array(dtype=wp.int32),
+    n_groups: int,
+    mesh_material: wp.array(dtype=wp.int32),
+    mesh_pivot: wp.array(dtype=wp.vec3d),
+    mesh_axis: wp.array(dtype=wp.vec3d),
+    mesh_omega: wp.array(dtype=wp.float64),
+    mesh_velocity: wp.array(dtype=wp.vec3d),
+    mesh_offset: wp.array(dtype=wp.vec3d),
+    vertex_world: wp.array(dtype=wp.vec3d),
+    max_overlap_fraction: float,
+    dt: wp.array(dtype=wp.float64),
+    # state in
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    near_count: wp.array(dtype=wp.int32),
+    near_particle: wp.array(dtype=wp.int32),
+    near_ntris: wp.array(dtype=wp.int32),
+    near_tris: wp.array2d(dtype=wp.int32),
+    # scratch (per near slot)
+    scratch_key: wp.array2d(dtype=wp.int32),
+    scratch_point: wp.array2d(dtype=wp.vec3d),
+    scratch_tri: wp.array2d(dtype=wp.int32),
+    scratch_spring: wp.array2d(dtype=wp.vec3),
+    # state in/out
+    mesh_contact_key: wp.array2d(dtype=wp.int32),
+    mesh_contact_spring: wp.array2d(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    mesh_force: wp.array(dtype=wp.vec3d),
+    mesh_torque: wp.array(dtype=wp.vec3d),
+    flags: wp.array(dtype=wp.int32),
+):
+    """One thread per near-mesh particle: sphere-triangle contacts, one per surface feature.
+
+    1. Each candidate triangle gives its closest point and region. An edge contact is dropped
+       when the other triangle of that edge sees the centre over its face; a corner contact is
+       dropped when any triangle at that corner sees it over a face or an edge (that feature
+       owns the contact). Contacts with the same feature key (the same flat face, edge or
+       corner) are merged, keeping the deepest, so a bead on coplanar triangles feels one.
+    2. Forces use the spring stored under the same key (zero for a new contact).
+    3. The particle's mesh-history row is rewritten with the contacts that remain open.
+    """
+    k = wp.tid()
+    if k >= near_count[0]:
+        return
+    i = near_particle[k]
+    xi = x[i]
+    ri = radius[i]
+    ri64 = wp.float64(ri)
+    im = inv_mass[i]
+    if im == 0.0:
+        return
+    mi = 1.0 / im
+    n_edges = edge_tris.shape[0]
+    capacity = scratch_key.shape[0]
+    found = int(0)
+    for c in range(near_ntris[k]):
+        t = near_tris[c, k]
+        tri = tri_indices[t]
+        cp, region = closest_point_triangle(xi, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+        dvec = xi - cp
+        dist_sq = wp.dot(dvec, dvec)
+        if dist_sq >= ri64 * ri64:
+            continue
+        keep = bool(True)
+        if region >= 1 and region <= 3:
+            e = tri_edges[t][region - 1]
+            if edge_group[e] < 0:
+                et = edge_tris[e]
+                other = et[0]
+                if other == t:
+                    other = et[1]
+                if other >= 0:
+                    if region_of(xi, other, tri_indices, vertex_world) == 0:
+                        keep = False
+        elif region >= 4:
+            vtx = tri[region - 4]
+            if vertex_group[vtx] < 0:
+                for q in range(vertex_tri_start[vtx], vertex_tri_start[vtx + 1]):
+                    t2 = vertex_tris[q]
+                    if t2 != t:
+                        if region_of(xi, t2, tri_indices, vertex_world) < 4:
+                            keep = False
+        if not keep:
+            continue
+        key = feature_key(t, region, tri_indices, tri_edges, tri_group, edge_group, vertex_group, n_groups, n_edges)
+        merged = bool(False)
+        for q in range(wp.min(found, capacity)):
+            if scratch_key[q, k] == key:
+                merged = True
+                prev = xi - scratch_point[q, k]
+                if dist_sq < wp.dot(prev, prev):
+                    scratch_point[q, k] = cp
+                    scratch_tri[q, k] = t
+        if not merged:
+            if found < capacity:
+                scratch_key[found, k] = key
+                scratch_point[found, k] = cp
+                scratch_tri[found, k] = t
+            found += 1
+    if found > capacity:
+        flags[ERR_MESH_CONTACT_OVERFLOW] = 1
+        found = capacity
+
+    h = float(dt[0])
+    vi = v[i]
+    wi = w[i]
+    fsum = wp.vec3(0.0)
+    tsum = wp.vec3(0.0)
+    for q in range(found):
+        key = scratch_key[q, k]
+        cp = scratch_point[q, k]
+        t = scratch_tri[q, k]
+        m = tri_mesh[t]
+        dvec = xi - cp
+        dist = wp.length(dvec)
+        delta = float(ri64 - dist)
+        if delta > max_overlap_fraction * 2.0 * ri:
+            flags[ERR_OVERLAP] = 1
+        n = wp.vec3(0.0)
+        if dist > wp.float64(0.0):
+            n = wp.vec3(dvec / dist)
+        else:
+            tri = tri_indices[t]
+            n = wp.vec3(wp.normalize(wp.cross(vertex_world[tri[1]] - vertex_world[tri[0]], vertex_world[tri[2]] - vertex_world[tri[0]])))
+        origin = mesh_pivot[m] + mesh_offset[m]
+        wall_v = wp.vec3(mesh_velocity[m] + wp.cross(mesh_axis[m] * mesh_omega[m], cp - origin))
+        spring = wp.vec3(0.0)
+        for slot in range(mesh_contact_key.shape[0]):
+            if mesh_contact_key[slot, i] == key:
+                spring = mesh_contact_spring[slot, i]
+        kk = material[i] * pairs.n_materials + mesh_material[m]
+        force, tq, spring = wall_contact(
+            delta, n, vi, wi, wall_v, ri, mi, pairs.y_eff[kk], pairs.g_eff[kk], pairs.beta[kk], pairs.mu[kk], spring, h
+        )
+        scratch_spring[q, k] = spring
+        fsum = fsum + force
+        tsum = tsum + tq
+        fm = -wp.vec3d(force)
+        wp.atomic_add(mesh_force, m, fm)
+        wp.atomic_add(mesh_torque, m, wp.cross(cp - origin, fm))
+    for slot in range(mesh_contact_key.shape[0]):
+        if slot < found:
+            mesh_contact_key[slot, i] = scratch_key[slot, k]
+            mesh_contact_spring[slot, i] = scratch_spring[slot, k]
+        else:
+            mesh_contact_key[slot, i] = -1
+            mesh_contact_spring[slot, i] = wp.vec3(0.0)
+    f[i] = f[i] + fsum
+    torque[i] = torque[i] + tsum
+
+
+@wp.kernel
+def clear_mesh_history_if_far(
+    near_flag: wp.array(dtype=wp.int32),
+    mesh_contact_key: wp.array2d(dtype=wp.int32),
+    mesh_contact_spring: wp.array2d(dtype=wp.vec3),
+):
+    """Rows of particles that left the near-mesh list hold no open contact; make it explicit."""
+    slot, i = wp.tid()
+    if near_flag[i] == 0:
+        mesh_contact_key[slot, i] = -1
+        mesh_contact_spring[slot, i] = wp.vec3(0.0)
+
+
+@wp.kernel
+def mark_near(near_count: wp.array(dtype=wp.int32), near_particle: wp.array(dtype=wp.int32), near_flag: wp.array(dtype=wp.int32)):
+    k = wp.tid()
+    if k < near_count[0]:
+        near_flag[near_particle[k]] = 1

@@ -1,0 +1,29 @@
+"""warpdem: discrete element method for granular media on CPU and CUDA with NVIDIA Warp."""
+
+import importlib.util as _ilu
+import os as _os
+import sys as _sys
+
+__version__ = "0.1.0"
+
+# Installed, `warpdem.kernels` is the top-level `kernels/` folder mapped into the package
+# (pyproject's package-dir). Run from a source checkout (repo root on sys.path, as on the GPU
+# machine), load that folder under the same name so that Warp's kernel cache keys agree.
+if _ilu.find_spec("warpdem.kernels") is None:  # pragma: no cover - depends on how it is run
+    _src = _os.path.join(_os.path.dirname(_os.path.dirname(_os.path.abspath(__file__))), "kernels")
+    _spec = _ilu.spec_from_file_location("warpdem.kernels", _os.path.join(_src, "__init__.py"), submodule_search_locations=[_src])
+    _mod = _ilu.module_from_spec(_spec)
+    _sys.modules["warpdem.kernels"] = _mod
+    _spec.loader.exec_module(_mod)
+
+from .errors import ConfigError, SimulationError  # noqa: E402
+from .materials import Material, MaterialTable, hertz_coefficients, rayleigh_time  # noqa: E402
+from .mesh import TriMesh, capped_cylinder, cylinder_container, disc, load_mesh, rectangle  # noqa: E402
+from .model import Model, ModelBuilder  # noqa: E402
+from .simulation import Simulation, SimulationConfig, State  # noqa: E402
+
+__all__ = [
+    "ConfigError", "SimulationError", "Material", "MaterialTable", "hertz_coefficients", "rayleigh_time",
+    "TriMesh", "capped_cylinder", "cylinder_container", "disc", "load_mesh", "rectangle",
+    "Model", "ModelBuilder", "Simulation", "SimulationConfig", "State",
+]

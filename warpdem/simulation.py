@@ -1,0 +1,484 @@
+"""The step loop: state, contact buffers, neighbour-list rebuilds and CUDA-graph capture.
+
+    sim = Simulation(model, dt=1e-6, config=SimulationConfig(skin=0.3e-3))
+    sim.run(10_000)                 # steps; checks device error flags every `check_every`
+    x = sim.positions()             # (N, 3) [m], in persistent-id order
+
+One step (velocity Verlet, as LIGGGHTS `nve/sphere`):
+  advance clock and mesh kinematics -> mesh vertices -> first half kick + drift
+  -> [rebuild, only if some particle or vertex moved more than half the skin: a conditional
+  graph node on CUDA, so the host never looks] -> particle/wall forces -> mesh forces
+  -> second half kick.
+Nothing in a step allocates or reads device memory from the host; on CUDA a block of
+`check_every` steps is captured once into a graph and replayed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import warp as wp
+
+from .errors import ConfigError, SimulationError
+from .kernels import dem
+from .model import Model
+
+ERROR_TEXT = {
+    1: "a particle has more neighbours within r_i + r_j + skin than max_neighbors = {max_neighbors}: raise SimulationConfig.max_neighbors (or lower skin)",
+    2: "a particle is within r + skin of more triangles than max_mesh_candidates = {max_mesh_candidates}: raise SimulationConfig.max_mesh_candidates",
+    3: "more particles are near a mesh than max_near_mesh_particles = {max_near_mesh_particles}: raise SimulationConfig.max_near_mesh_particles",
+    4: "a particle touches more mesh features than max_mesh_contacts = {max_mesh_contacts} (mesh contact history capacity): raise SimulationConfig.max_mesh_contacts",
+    5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
+    6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
+    7: "an overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large, a bead tunnelled, or beads were inserted overlapping",
+}
+
+
+@dataclass
+class SimulationConfig:
+    """Settings of the step loop. Lengths in metres, rates in 1/s.
+
+    skin: Verlet skin [m]; the list holds pairs closer than r_i + r_j + skin and is rebuilt
+        when something moved more than skin/2 (default 0.2 x the largest diameter).
+    max_neighbors: neighbour (and pair-history) slots per particle.
+    max_mesh_candidates: triangles remembered per near-mesh particle between rebuilds.
+    max_mesh_contacts: mesh-contact history slots per particle (distinct features touched).
+    max_near_mesh_particles: particles that may be near a mesh at once (default: all).
+    max_overlap_fraction: an overlap above this fraction of the pair's diameter stops the run.
+    domain: ((x0, y0, z0), (x1, y1, z1)) [m]; a particle leaving it stops the run. Also the
+        box of the cell grid. Default: no check, grid over the initial bounding box.
+    damping: global viscous damping rate [1/s] on v and w (0: off).
+    check_every: steps between host reads of the error flags (= steps per captured graph).
+    force_rebuild_every: also rebuild every this many steps (0: only on displacement).
+    alternate_sort: reverse the cell order at every rebuild, so storage slots change even
+        when particles keep their cells (a test aid for history keyed by slot).
+    use_graph: capture steps into a CUDA graph on CUDA devices.
+    """
+
+    skin: float | None = None
+    max_neighbors: int = 32
+    max_mesh_candidates: int = 64
+    max_mesh_contacts: int = 6
+    max_near_mesh_particles: int | None = None
+    max_overlap_fraction: float = 0.05
+    domain: tuple | None = None
+    damping: float = 0.0
+    check_every: int = 100
+    force_rebuild_every: int = 0
+    alternate_sort: bool = False
+    use_graph: bool = True
+
+    def problems(self, d_max: float) -> list[str]:
+        p = []
+        if self.skin is not None and not (0 < self.skin <= 2 * d_max):
+            p.append(f"skin = {self.skin!r}: allowed range is (0, {2 * d_max:g}] m (twice the largest diameter)")
+        for name, lo in (("max_neighbors", 1), ("max_mesh_candidates", 1), ("max_mesh_contacts", 1), ("check_every", 1), ("force_rebuild_every", 0)):
+            val = getattr(self, name)
+            if not isinstance(val, (int, np.integer)) or val < lo:
+                p.append(f"{name} = {val!r}: must be an integer >= {lo}")
+        if self.max_near_mesh_particles is not None and not (isinstance(self.max_near_mesh_particles, (int, np.integer)) and self.max_near_mesh_particles >= 1):
+            p.append(f"max_near_mesh_particles = {self.max_near_mesh_particles!r}: must be an integer >= 1")
+        if not (0 < self.max_overlap_fraction <= 0.5):
+            p.append(f"max_overlap_fraction = {self.max_overlap_fraction!r}: allowed range is (0, 0.5]")
+        if not (self.damping >= 0 and math.isfinite(self.damping)):
+            p.append(f"damping = {self.damping!r}: must be >= 0 [1/s]")
+        if self.domain is not None:
+            lo, hi = (np.asarray(c, dtype=np.float64) for c in self.domain)
+            if lo.shape != (3,) or hi.shape != (3,) or not np.all(hi > lo):
+                p.append(f"domain = {self.domain!r}: must be ((x0, y0, z0), (x1, y1, z1)) with x1 > x0 etc. [m]")
+        return p
+
+
+class State:
+    """Time-varying arrays, in storage order: positions [m] (float64), velocities [m/s],
+    angular velocities [rad/s], contact forces [N] and torques [N m], external forces [N];
+    mesh rotation angles [rad] and translation offsets [m]; time [s] and step count."""
+
+    def __init__(self, model: Model):
+        dev = model.device
+        n = model.particle_count
+        self.particle_x = wp.array(model.initial_x, dtype=wp.vec3d, device=dev)
+        self.particle_v = wp.array(model.initial_v.astype(np.float32), dtype=wp.vec3, device=dev)
+        self.particle_w = wp.array(model.initial_w.astype(np.float32), dtype=wp.vec3, device=dev)
+        self.particle_f = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.particle_t = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.particle_f_ext = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.mesh_angle = wp.zeros(model.mesh_count, dtype=wp.float64, device=dev)
+        self.mesh_offset = wp.zeros(model.mesh_count, dtype=wp.vec3d, device=dev)
+        self.time = wp.zeros(1, dtype=wp.float64, device=dev)
+        self.step = wp.zeros(1, dtype=wp.int64, device=dev)
+
+
+class Contacts:
+    """Neighbour list and contact history (fixed capacity, allocated once).
+
+    pair_spring[s, i] is the tangential spring of particle i with its neighbour in slot s,
+    in the orientation of the lower persistent id; at a rebuild springs are carried to the
+    new slots by the partner's persistent id. mesh_contact_key/spring[s, i] hold the springs
+    of particle i against mesh features (flat face, sharp edge or corner), keyed by feature
+    id; wall_spring[w, i] against analytic wall w."""
+
+    def __init__(self, model: Model, cfg: SimulationConfig):
+        dev = model.device
+        n = model.particle_count
+        M = cfg.max_neighbors
+        K = cfg.max_mesh_contacts
+        cap = cfg.max_near_mesh_particles or n
+        C = cfg.max_mesh_candidates
+        self.nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
+        self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
+        self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
+        self.stash_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
+        self.wall_spring = wp.zeros((max(model.wall_count, 1), n), dtype=wp.vec3, device=dev)
+        self.mesh_contact_key = wp.full((K, n), -1, dtype=wp.int32, device=dev)
+        self.mesh_contact_spring = wp.zeros((K, n), dtype=wp.vec3, device=dev)
+        has_mesh = model.mesh_count > 0
+        cap = cap if has_mesh else 1
+        self.near_capacity = cap
+        self.near_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.near_particle = wp.zeros(cap, dtype=wp.int32, device=dev)
+        self.near_ntris = wp.zeros(cap, dtype=wp.int32, device=dev)
+        self.near_tris = wp.zeros((C, cap), dtype=wp.int32, device=dev)
+        self.near_flag = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.scratch_key = wp.zeros((K, cap), dtype=wp.int32, device=dev)
+        self.scratch_point = wp.zeros((K, cap), dtype=wp.vec3d, device=dev)
+        self.scratch_tri = wp.zeros((K, cap), dtype=wp.int32, device=dev)
+        self.scratch_spring = wp.zeros((K, cap), dtype=wp.vec3, device=dev)
+
+
+class Simulation:
+    """Runs a `Model` forward in time with a fixed time step dt [s] (changeable: `set_dt`)."""
+
+    def __init__(self, model: Model, dt: float, config: SimulationConfig | None = None):
+        cfg = config or SimulationConfig()
+        d_max = 2.0 * float(model.particle_radius_host.max())
+        problems = cfg.problems(d_max)
+        if not (isinstance(dt, (float, int)) and dt > 0 and math.isfinite(dt)):
+            problems.append(f"dt = {dt!r}: must be a positive number of seconds")
+        if problems:
+            raise ConfigError(problems)
+        self.model = model
+        self.config = cfg
+        self.device = model.device
+        dev = self.device
+        n = model.particle_count
+        self.skin = float(cfg.skin if cfg.skin is not None else 0.2 * d_max)
+        self.state = State(model)
+        self.contacts = Contacts(model, cfg)
+        self.dt = wp.array([float(dt)], dtype=wp.float64, device=dev)
+        self._dt_host = float(dt)
+        self.flags = wp.zeros(dem.NUM_FLAGS, dtype=wp.int32, device=dev)
+        self.rebuild_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.sort_reverse = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.x_at_build = wp.zeros(n, dtype=wp.vec3d, device=dev)
+        M = model.mesh_count
+        self.vertex_world = wp.zeros(model.mesh_vertex_count, dtype=wp.vec3d, device=dev)
+        self.vertex_at_build = wp.zeros(model.mesh_vertex_count, dtype=wp.vec3d, device=dev)
+        self.mesh_lo = wp.zeros(M, dtype=wp.vec3d, device=dev)
+        self.mesh_hi = wp.zeros(M, dtype=wp.vec3d, device=dev)
+        self.mesh_force = wp.zeros(M, dtype=wp.vec3d, device=dev)
+        self.mesh_torque = wp.zeros(M, dtype=wp.vec3d, device=dev)
+        self.wall_force = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
+        self._setup_grid()
+        self._setup_sort_buffers()
+        self._record_launches()
+        self._graph = None
+        self._steps_done = 0
+        # t = 0: mesh pose, first list, and forces without advancing the springs
+        self._launch("vertices")
+        self._rebuild()
+        self._initial_forces()
+        self.check()
+
+    # ------------------------------------------------------------------ setup
+    def _setup_grid(self):
+        m = self.model
+        cell = 2.0 * float(m.particle_radius_host.max()) + self.skin
+        if self.config.domain is not None:
+            lo, hi = (np.asarray(c, dtype=np.float64) for c in self.config.domain)
+        else:
+            pts = [m.initial_x]
+            if m.mesh_vertex_count:
+                pts.append(m.vertex_local.numpy())  # reference pose = pose at t = 0
+            allp = np.vstack(pts)
+            lo, hi = allp.min(axis=0) - cell, allp.max(axis=0) + cell
+        extent = np.maximum(hi - lo, cell)
+        max_cells = 1 << 23
+        while np.prod(np.ceil(extent / cell)) > max_cells:
+            cell *= 1.25
+        dims = np.maximum(np.ceil(extent / cell).astype(int), 1)
+        self.grid = dem.CellGrid()
+        self.grid.lo = wp.vec3d(*lo)
+        self.grid.inv_cell = wp.float64(1.0 / cell)
+        self.grid.dims = wp.vec3i(*[int(d) for d in dims])
+        self.cell_size = cell
+        ncell = int(np.prod(dims))
+        self.cell_start = wp.zeros(ncell, dtype=wp.int32, device=self.device)
+        self.cell_end = wp.zeros(ncell, dtype=wp.int32, device=self.device)
+        if self.config.domain is not None:
+            self._domain = (wp.vec3d(*lo), wp.vec3d(*hi), 1)
+        else:
+            self._domain = (wp.vec3d(0.0, 0.0, 0.0), wp.vec3d(0.0, 0.0, 0.0), 0)
+
+    def _setup_sort_buffers(self):
+        n = self.model.particle_count
+        dev = self.device
+        self.sort_keys = wp.zeros(2 * n, dtype=wp.int32, device=dev)
+        self.sort_values = wp.zeros(2 * n, dtype=wp.int32, device=dev)
+        self.perm = self.sort_values[:n]
+        st, c, m = self.state, self.contacts, self.model
+        # arrays that follow their particle when the storage order changes
+        self._permuted_1d = [st.particle_x, st.particle_v, st.particle_w, st.particle_f, st.particle_t, st.particle_f_ext,
+                             m.particle_radius, m.particle_inv_mass, m.particle_inv_inertia, m.particle_material, m.particle_id]
+        self._permuted_2d = [c.wall_spring, c.mesh_contact_key, c.mesh_contact_spring]
+        self._scratch = {a.ptr: wp.empty_like(a) for a in self._permuted_1d + self._permuted_2d}
+
+    # ------------------------------------------------------------------ launches
+    def _record_launches(self):
+        m, st, c, cfg, dev = self.model, self.state, self.contacts, self.config, self.device
+        n = m.particle_count
+        half_skin_sq = wp.float64((0.5 * self.skin) ** 2)
+        L = {}
+
+        def rec(name, kernel, dim, inputs):
+            if (dim if isinstance(dim, int) else min(dim)) > 0:
+                L[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=dev, record_cmd=True)
+
+        rec("clock", dem.advance_clock, 1, [self.dt, st.time, st.step, int(cfg.force_rebuild_every), m.mesh_omega, m.mesh_velocity,
+                                            st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.wall_force, self.flags])
+        rec("vertices", dem.update_mesh_vertices, m.mesh_vertex_count, [m.vertex_local, m.vertex_mesh, m.mesh_pivot, m.mesh_axis, st.mesh_angle,
+                                                                      st.mesh_offset, self.vertex_at_build, half_skin_sq, self.vertex_world, self.flags])
+        lo, hi, check = self._domain
+        rec("begin", dem.integrate_begin, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, self.x_at_build,
+                                              half_skin_sq, check, lo, hi, st.particle_f, st.particle_t, st.particle_f_ext, st.particle_x,
+                                              st.particle_v, st.particle_w, self.flags])
+        rec("end", dem.integrate_end, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, st.particle_f,
+                                          st.particle_t, st.particle_f_ext, st.particle_v, st.particle_w])
+        rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
+                                                m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt,
+                                                st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
+                                                st.particle_f, st.particle_t, self.wall_force, self.flags])
+        if m.mesh_count:
+            rec("mforces", dem.mesh_forces, c.near_capacity, [
+                m.particle_radius, m.particle_inv_mass, m.particle_material, m.pairs, m.tri_indices, m.tri_edges, m.tri_group, m.tri_mesh,
+                m.edge_tris, m.edge_group, m.vertex_group, m.vertex_tri_start, m.vertex_tris, int(m.mesh_group_count), m.mesh_material,
+                m.mesh_pivot, m.mesh_axis, m.mesh_omega, m.mesh_velocity, st.mesh_offset, self.vertex_world, float(cfg.max_overlap_fraction),
+                self.dt, st.particle_x, st.particle_v, st.particle_w, c.near_count, c.near_particle, c.near_ntris, c.near_tris,
+                c.scratch_key, c.scratch_point, c.scratch_tri, c.scratch_spring, c.mesh_contact_key, c.mesh_contact_spring,
+                st.particle_f, st.particle_t, self.mesh_force, self.mesh_torque, self.flags])
+            rec("bounds", dem.mesh_bounds, m.mesh_count, [m.mesh_vertex_start, self.vertex_world, self.mesh_lo, self.mesh_hi])
+            rec("candidates", dem.build_mesh_candidates, n, [st.particle_x, m.particle_radius, wp.float64(self.skin), m.mesh_tri_start, self.mesh_lo,
+                                                             self.mesh_hi, m.tri_indices, self.vertex_world, c.near_count, c.near_particle,
+                                                             c.near_ntris, c.near_tris, self.flags])
+            rec("mark_near", dem.mark_near, c.near_capacity, [c.near_count, c.near_particle, c.near_flag])
+            rec("clear_far", dem.clear_mesh_history_if_far, (cfg.max_mesh_contacts, n), [c.near_flag, c.mesh_contact_key, c.mesh_contact_spring])
+        rec("keys", dem.compute_cell_keys, n, [self.grid, st.particle_x, self.sort_reverse, self.sort_keys, self.sort_values])
+        rec("stash", dem.stash_pair_history, n, [self.perm, m.particle_id, c.nbr_count, c.nbr_index, c.pair_spring, c.stash_count,
+                                                 c.stash_partner, c.stash_spring])
+        rec("ranges", dem.cell_ranges, n, [self.sort_keys, n, self.cell_start, self.cell_end])
+        rec("neighbors", dem.build_neighbors, n, [self.grid, st.particle_x, m.particle_radius, wp.float64(self.skin), self.sort_reverse,
+                                                  self.cell_start, self.cell_end, c.nbr_count, c.nbr_index, self.flags])
+        rec("remap", dem.remap_pair_history, n, [m.particle_id, c.nbr_count, c.nbr_index, c.stash_count, c.stash_partner, c.stash_spring,
+                                                 c.pair_spring])
+        rec("at_build", dem.finish_rebuild, n, [st.particle_x, self.x_at_build])
+        rec("rebuild_flags", dem.finish_rebuild_flags, 1, [self.flags, self.rebuild_count, int(cfg.alternate_sort), self.sort_reverse])
+        self._gathers = []
+        for a in self._permuted_1d:
+            self._gathers.append((wp.launch(dem.gather_1d, dim=n, inputs=[a, self.perm, self._scratch[a.ptr]], device=dev, record_cmd=True), a))
+        for a in self._permuted_2d:
+            self._gathers.append((wp.launch(dem.gather_cols, dim=a.shape, inputs=[a, self.perm, self._scratch[a.ptr]], device=dev, record_cmd=True), a))
+        self._launches = L
+
+    def _launch(self, name):
+        launch = self._launches.get(name)
+        if launch is not None:  # launches of zero threads are not recorded
+            launch.launch()
+
+    # ------------------------------------------------------------------ step
+    def _rebuild(self):
+        m = self.model
+        n = m.particle_count
+        self._launch("keys")
+        wp.utils.radix_sort_pairs(self.sort_keys, self.sort_values, n)
+        self._launch("stash")
+        for launch, a in self._gathers:
+            launch.launch()
+            wp.copy(a, self._scratch[a.ptr])
+        self.cell_start.zero_()
+        self.cell_end.zero_()
+        self._launch("ranges")
+        self._launch("neighbors")
+        self._launch("remap")
+        if m.mesh_count:
+            self._launch("bounds")
+            self.contacts.near_count.zero_()
+            self._launch("candidates")
+            self.contacts.near_flag.zero_()
+            self._launch("mark_near")
+            self._launch("clear_far")
+            wp.copy(self.vertex_at_build, self.vertex_world)
+        self._launch("at_build")
+        self._launch("rebuild_flags")
+
+    def _forces(self):
+        self._launch("pforces")
+        if self.model.mesh_count:
+            self._launch("mforces")
+
+    def _initial_forces(self):
+        self.dt.fill_(0.0)  # springs do not advance during the set-up evaluation
+        self._forces()
+        self.dt.fill_(self._dt_host)
+
+    def _step(self):
+        self._launch("clock")
+        self._launch("vertices")
+        self._launch("begin")
+        wp.capture_if(self.flags, on_true=self._rebuild)
+        self._forces()
+        self._launch("end")
+
+    def _block(self, steps):
+        for _ in range(steps):
+            self._step()
+
+    def run(self, steps: int):
+        """Advance `steps` time steps, checking the device error flags every `check_every`."""
+        steps = int(steps)
+        block = self.config.check_every
+        graph_ok = self.device.is_cuda and self.config.use_graph
+        done = 0
+        while done < steps:
+            k = min(block, steps - done)
+            if graph_ok and k == block:
+                if self._graph is None:
+                    self._warm_sort()
+                    with wp.ScopedCapture(device=self.device) as cap:
+                        self._block(block)
+                    self._graph = cap.graph
+                wp.capture_launch(self._graph)
+            else:
+                self._block(k)
+            done += k
+            self._steps_done += k
+            self.check()
+
+    def _warm_sort(self):
+        # the radix sort reserves its temporary memory on first use: do it outside capture
+        wp.copy(self.sort_keys, self.sort_keys)
+        n = self.model.particle_count
+        tmp_k = wp.clone(self.sort_keys)
+        tmp_v = wp.clone(self.sort_values)
+        wp.utils.radix_sort_pairs(tmp_k, tmp_v, n)
+
+    def check(self):
+        """Raise SimulationError if any device error flag is set (one small device read)."""
+        flags = self.flags.numpy()
+        bad = [k for k in range(1, dem.NUM_FLAGS) if flags[k]]
+        if bad:
+            cfg = {f.name: getattr(self.config, f.name) for f in fields(self.config)}
+            cfg["max_near_mesh_particles"] = self.contacts.near_capacity
+            raise SimulationError([ERROR_TEXT[k].format(**cfg) for k in bad], step=self.step_count)
+
+    # ------------------------------------------------------------------ runtime parameters
+    def set_dt(self, dt: float):
+        """Change the time step [s]; takes effect at the next step (also inside a captured graph)."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ConfigError([f"dt = {dt!r}: must be a positive number of seconds"])
+        self._dt_host = float(dt)
+        self.dt.fill_(float(dt))
+
+    def set_mesh_motion(self, mesh: int, omega: float | None = None, velocity=None):
+        """Set a mesh's angular velocity [rad/s] about its axis and/or its velocity [m/s]."""
+        if not 0 <= mesh < self.model.mesh_count:
+            raise ConfigError([f"mesh = {mesh}: allowed range is [0, {self.model.mesh_count - 1}]"])
+        if omega is not None:
+            om = self.model.mesh_omega.numpy()
+            om[mesh] = float(omega)
+            self.model.mesh_omega.assign(om)
+        if velocity is not None:
+            vel = self.model.mesh_velocity.numpy()
+            vel[mesh] = np.asarray(velocity, dtype=np.float64)
+            self.model.mesh_velocity.assign(vel)
+
+    # ------------------------------------------------------------------ host views (persistent-id order)
+    @property
+    def step_count(self) -> int:
+        return int(self.state.step.numpy()[0])
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.state.time.numpy()[0])
+
+    @property
+    def rebuilds(self) -> int:
+        """Neighbour-list builds so far (including the initial one)."""
+        return int(self.rebuild_count.numpy()[0])
+
+    def _order(self):
+        return np.argsort(self.model.particle_id.numpy())
+
+    def _by_id(self, arr):
+        return np.asarray(arr.numpy())[self._order()]
+
+    def positions(self) -> np.ndarray:
+        """(N, 3) positions [m], float64, row k = particle with persistent id k."""
+        return self._by_id(self.state.particle_x)
+
+    def velocities(self) -> np.ndarray:
+        return self._by_id(self.state.particle_v).astype(np.float64)
+
+    def angular_velocities(self) -> np.ndarray:
+        return self._by_id(self.state.particle_w).astype(np.float64)
+
+    def forces(self) -> np.ndarray:
+        """(N, 3) contact forces [N] at the last step (gravity and external forces excluded)."""
+        return self._by_id(self.state.particle_f).astype(np.float64)
+
+    def torques(self) -> np.ndarray:
+        return self._by_id(self.state.particle_t).astype(np.float64)
+
+    def set_external_forces(self, f):
+        """Constant external forces [N], (N, 3) in persistent-id order (or (3,) for all)."""
+        n = self.model.particle_count
+        f = np.broadcast_to(np.asarray(f, dtype=np.float64), (n, 3))
+        self.state.particle_f_ext.assign(f[self.model.particle_id.numpy()].astype(np.float32))
+
+    def mesh_force_torque(self, mesh: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Force [N] on the mesh and torque [N m] about its axis point (pivot + offset), last step."""
+        return self.mesh_force.numpy()[mesh].copy(), self.mesh_torque.numpy()[mesh].copy()
+
+    def wall_forces(self) -> np.ndarray:
+        """(W, 3) force [N] on each analytic wall, last step."""
+        return self.wall_force.numpy().copy()
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy [J] (float64 sum on the host)."""
+        m = self.model.particle_mass_host
+        r = self.model.particle_radius_host
+        v = self.velocities()
+        w = self.angular_velocities()
+        return float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
+
+    def mesh_vertices(self, mesh: int = 0) -> np.ndarray:
+        """Current world positions [m] of a mesh's vertices."""
+        s = self.model.mesh_vertex_start.numpy()
+        return self.vertex_world.numpy()[s[mesh] : s[mesh + 1]].copy()
+
+    def neighbor_pairs(self) -> np.ndarray:
+        """(P, 2) persistent-id pairs (i < j) in the current Verlet list (diagnostics)."""
+        cnt = self.contacts.nbr_count.numpy()
+        idx = self.contacts.nbr_index.numpy()
+        pid = self.model.particle_id.numpy()
+        out = []
+        for i in range(len(cnt)):
+            for s in range(cnt[i]):
+                a, b = pid[i], pid[idx[s, i]]
+                if a < b:
+                    out.append((a, b))
+        return np.array(sorted(out), dtype=np.int64).reshape(-1, 2)
