@@ -44,8 +44,8 @@ def check_range(key: str, value, lo: float, hi: float, unit: str, lo_open=False,
 
 @dataclass(frozen=True)
 class Material:
-    """Bulk properties of a solid: Young's modulus E [Pa], Poisson ratio nu [-], density [kg/m3]
-    (None for walls and meshes, whose motion is prescribed)."""
+    """Bulk properties of a solid: Young's modulus E [Pa] (math.inf for a rigid wall), Poisson
+    ratio nu [-], density [kg/m3] (None for walls and meshes, whose motion is prescribed)."""
 
     name: str
     E: float
@@ -54,7 +54,8 @@ class Material:
 
     def problems(self) -> list[str]:
         p = []
-        p += check_range(f"material '{self.name}' E", self.E, *RANGES["E"][:2], RANGES["E"][2])
+        if self.E != math.inf:  # E = inf: a rigid body (walls, stirrers)
+            p += check_range(f"material '{self.name}' E", self.E, *RANGES["E"][:2], RANGES["E"][2])
         p += check_range(f"material '{self.name}' nu", self.nu, RANGES["nu"][0], RANGES["nu"][1], "-", hi_open=True)
         if self.density is not None:
             p += check_range(f"material '{self.name}' density", self.density, *RANGES["density"][:2], "kg/m3")
@@ -69,6 +70,8 @@ def beta_from_restitution(e: float) -> float:
 
 def effective_moduli(a: Material, b: Material) -> tuple[float, float]:
     """Y* = 1/[(1-nu_a^2)/E_a + (1-nu_b^2)/E_b], G* = 1/[2(2-nu_a)(1+nu_a)/E_a + 2(2-nu_b)(1+nu_b)/E_b], [Pa]."""
+    if a.E == math.inf and b.E == math.inf:
+        raise ConfigError([f"pair ({a.name}, {b.name}): two rigid materials cannot be in contact"])
     y = 1.0 / ((1 - a.nu**2) / a.E + (1 - b.nu**2) / b.E)
     g = 1.0 / (2 * (2 - a.nu) * (1 + a.nu) / a.E + 2 * (2 - b.nu) * (1 + b.nu) / b.E)
     return y, g

@@ -235,7 +235,8 @@ class Simulation:
         self._permuted_1d = [st.particle_x, st.particle_v, st.particle_w, st.particle_f, st.particle_t, st.particle_f_ext,
                              m.particle_radius, m.particle_inv_mass, m.particle_inv_inertia, m.particle_material, m.particle_id]
         self._permuted_2d = [c.wall_spring, c.mesh_contact_key, c.mesh_contact_spring]
-        self._scratch = {a.ptr: wp.empty_like(a) for a in self._permuted_1d + self._permuted_2d}
+        self._stash_arrays = [c.stash_count, c.stash_partner, c.stash_spring]
+        self._scratch = {a.ptr: wp.empty_like(a) for a in self._permuted_1d + self._permuted_2d + self._stash_arrays}
 
     # ------------------------------------------------------------------ launches
     def _record_launches(self):
@@ -286,11 +287,15 @@ class Simulation:
                                                  c.pair_spring])
         rec("at_build", dem.finish_rebuild, n, [st.particle_x, self.x_at_build])
         rec("rebuild_flags", dem.finish_rebuild_flags, 1, [self.flags, self.rebuild_count, int(cfg.alternate_sort), self.sort_reverse])
-        self._gathers = []
-        for a in self._permuted_1d:
-            self._gathers.append((wp.launch(dem.gather_1d, dim=n, inputs=[a, self.perm, self._scratch[a.ptr]], device=dev, record_cmd=True), a))
-        for a in self._permuted_2d:
-            self._gathers.append((wp.launch(dem.gather_cols, dim=a.shape, inputs=[a, self.perm, self._scratch[a.ptr]], device=dev, record_cmd=True), a))
+        def gathers(arrays):
+            out = []
+            for a in arrays:
+                kernel = dem.gather_1d if a.ndim == 1 else dem.gather_cols
+                out.append((wp.launch(kernel, dim=a.shape, inputs=[a, self.perm, self._scratch[a.ptr]], device=dev, record_cmd=True), a))
+            return out
+
+        self._gathers = gathers(self._permuted_1d + self._permuted_2d)
+        self._stash_gathers = gathers(self._stash_arrays)
         self._launches = L
 
     def _launch(self, name):
@@ -299,15 +304,20 @@ class Simulation:
             launch.launch()
 
     # ------------------------------------------------------------------ step
-    def _rebuild(self):
+    def _rebuild(self, from_stash=False):
+        """Re-sort particles along the grid, rebuild the lists, carry the history over.
+
+        from_stash: the pair history was loaded into the stash (in the current storage
+        order) by `load_state`, instead of being read from the current lists."""
         m = self.model
         n = m.particle_count
         self._launch("keys")
         wp.utils.radix_sort_pairs(self.sort_keys, self.sort_values, n)
-        self._launch("stash")
-        for launch, a in self._gathers:
-            launch.launch()
-            wp.copy(a, self._scratch[a.ptr])
+        if from_stash:
+            self._permute(self._stash_gathers)
+        else:
+            self._launch("stash")
+        self._permute(self._gathers)
         self.cell_start.zero_()
         self.cell_end.zero_()
         self._launch("ranges")
@@ -323,6 +333,12 @@ class Simulation:
             wp.copy(self.vertex_at_build, self.vertex_world)
         self._launch("at_build")
         self._launch("rebuild_flags")
+
+    def _permute(self, gathers):
+        """Gather arrays through self.perm into scratch and copy back (pointers stay fixed)."""
+        for launch, a in gathers:
+            launch.launch()
+            wp.copy(a, self._scratch[a.ptr])
 
     def _forces(self):
         self._launch("pforces")
@@ -404,6 +420,87 @@ class Simulation:
             vel = self.model.mesh_velocity.numpy()
             vel[mesh] = np.asarray(velocity, dtype=np.float64)
             self.model.mesh_velocity.assign(vel)
+
+    # ------------------------------------------------------------------ device-independent state
+    def get_state(self) -> dict:
+        """The complete dynamic state as numpy arrays in persistent-id order, contact history
+        included (pair springs keyed by both partners' ids, wall springs by wall index, mesh
+        springs by feature key). `load_state` restores it, on this or another device."""
+        order = self._order()
+        st, c = self.state, self.contacts
+        pid = self.model.particle_id.numpy()
+        out = {
+            "time": self.time, "step": self.step_count, "dt": self._dt_host,
+            "particle_x": st.particle_x.numpy()[order], "particle_v": st.particle_v.numpy()[order],
+            "particle_w": st.particle_w.numpy()[order], "particle_f": st.particle_f.numpy()[order],
+            "particle_t": st.particle_t.numpy()[order], "particle_f_ext": st.particle_f_ext.numpy()[order],
+            "mesh_angle": st.mesh_angle.numpy(), "mesh_offset": st.mesh_offset.numpy(),
+            "mesh_omega": self.model.mesh_omega.numpy(), "mesh_velocity": self.model.mesh_velocity.numpy(),
+        }
+        cnt, idx, spr = c.nbr_count.numpy(), c.nbr_index.numpy(), c.pair_spring.numpy()
+        slot = np.arange(idx.shape[0])[:, None]
+        live = (slot < cnt[None, :]) & np.any(spr != 0, axis=2)
+        s_i, i_i = np.nonzero(live)
+        out["pair_ids"] = np.stack([pid[i_i], pid[idx[s_i, i_i]]], axis=1).astype(np.int64)
+        out["pair_spring"] = spr[s_i, i_i]
+        ws = c.wall_spring.numpy()[: self.model.wall_count]
+        w_w, w_i = np.nonzero(np.any(ws != 0, axis=2))
+        out["wall_ids"] = np.stack([pid[w_i], w_w], axis=1).astype(np.int64)
+        out["wall_spring"] = ws[w_w, w_i]
+        mk, ms = c.mesh_contact_key.numpy(), c.mesh_contact_spring.numpy()
+        m_s, m_i = np.nonzero(mk >= 0)
+        out["mesh_ids"] = np.stack([pid[m_i], mk[m_s, m_i]], axis=1).astype(np.int64)
+        out["mesh_spring"] = ms[m_s, m_i]
+        return out
+
+    def load_state(self, d: dict):
+        """Restore a state from `get_state` (same model: same particles, walls and meshes)."""
+        n = self.model.particle_count
+        if len(d["particle_x"]) != n:
+            raise ConfigError([f"state has {len(d['particle_x'])} particles, the model {n}"])
+        st, c, m = self.state, self.contacts, self.model
+        # back to persistent-id storage order, so the rows below are indexed by id
+        self.perm.assign(self._order().astype(np.int32))
+        self._permute(self._gathers)
+        for name in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "particle_f_ext"):
+            getattr(st, name).assign(np.asarray(d[name]))
+        st.mesh_angle.assign(np.asarray(d["mesh_angle"], dtype=np.float64))
+        st.mesh_offset.assign(np.asarray(d["mesh_offset"], dtype=np.float64).reshape(-1, 3))
+        m.mesh_omega.assign(np.asarray(d["mesh_omega"], dtype=np.float64))
+        m.mesh_velocity.assign(np.asarray(d["mesh_velocity"], dtype=np.float64).reshape(-1, 3))
+        st.time.assign(np.array([d["time"]], dtype=np.float64))
+        st.step.assign(np.array([d["step"]], dtype=np.int64))
+        self.set_dt(float(d["dt"]))
+        M, K = self.config.max_neighbors, self.config.max_mesh_contacts
+        cnt = np.zeros(n, dtype=np.int32)
+        partner = np.zeros((M, n), dtype=np.int32)
+        spring = np.zeros((M, n, 3), dtype=np.float32)
+        for (i, j), sv in zip(np.asarray(d["pair_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["pair_spring"]).reshape(-1, 3)):
+            if cnt[i] >= M:
+                raise SimulationError([ERROR_TEXT[1].format(max_neighbors=M)])
+            partner[cnt[i], i], spring[cnt[i], i] = j, sv
+            cnt[i] += 1
+        c.stash_count.assign(cnt)
+        c.stash_partner.assign(partner)
+        c.stash_spring.assign(spring)
+        ws = np.zeros(c.wall_spring.shape + (3,), dtype=np.float32)
+        for (i, w), sv in zip(np.asarray(d["wall_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["wall_spring"]).reshape(-1, 3)):
+            ws[w, i] = sv
+        c.wall_spring.assign(ws)
+        mk = np.full((K, n), -1, dtype=np.int32)
+        ms = np.zeros((K, n, 3), dtype=np.float32)
+        fill = np.zeros(n, dtype=np.int32)
+        for (i, key), sv in zip(np.asarray(d["mesh_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["mesh_spring"]).reshape(-1, 3)):
+            if fill[i] >= K:
+                raise SimulationError([ERROR_TEXT[4].format(max_mesh_contacts=K)])
+            mk[fill[i], i], ms[fill[i], i] = key, sv
+            fill[i] += 1
+        c.mesh_contact_key.assign(mk)
+        c.mesh_contact_spring.assign(ms)
+        self.flags.zero_()
+        self._launch("vertices")
+        self._rebuild(from_stash=True)
+        self.check()
 
     # ------------------------------------------------------------------ host views (persistent-id order)
     @property

@@ -1,0 +1,59 @@
+"""Small builders shared by the tests."""
+
+import math
+
+import numpy as np
+
+import warpdem as wd
+
+
+def one_material(E, nu, rho, e, mu, wall_E=None):
+    """A particle material 'p' and a wall material 'w' (rigid unless wall_E is given)."""
+    mats = wd.MaterialTable()
+    p = mats.add(wd.Material("p", E, nu, rho))
+    w = mats.add(wd.Material("w", math.inf if wall_E is None else wall_E, nu))
+    mats.set_pair(p, p, e=e, mu=mu)
+    mats.set_pair(p, w, e=e, mu=mu)
+    return mats, p, w
+
+
+def overlap_history(sim, steps, fn):
+    """Run `steps` single steps and return an array of fn(sim) after each."""
+    out = []
+    for _ in range(steps):
+        sim.run(1)
+        out.append(fn(sim))
+    return np.array(out)
+
+
+def pair_overlap(sim, r0, r1):
+    x = sim.positions()
+    return r0 + r1 - np.linalg.norm(x[0] - x[1])
+
+
+def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None):
+    """Beads on a jittered lattice above the floor of a square box (4 planes + floor, all
+    frictional walls), ready to be poured. Returns (sim, mats, builder, box half-width)."""
+    mats = wd.MaterialTable()
+    p = mats.add(wd.Material("bead", E, 0.3, 2500.0))
+    w = mats.add(wd.Material("wall", math.inf, 0.3))
+    mats.set_pair(p, p, e=e, mu=mu)
+    mats.set_pair(p, w, e=e, mu=mu_wall)
+    b = wd.ModelBuilder(mats)
+    half = 0.5 * n_side * d * 1.05
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * d * 1.05 - [half, half, 0] + rng.uniform(-0.02, 0.02, g.shape) * d
+    b.add_particles(x, 0.5 * d, p)
+    b.add_plane((0, 0, 0), (0, 0, 1), w)
+    for axis in range(2):
+        for sgn in (1, -1):
+            nrm = np.zeros(3)
+            nrm[axis] = sgn
+            b.add_plane(-sgn * half * nrm * sgn * sgn, nrm, w)
+    dt = dt or 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3)
+    domain = ((-2 * half, -2 * half, -d), (2 * half, 2 * half, layers * d * 2))
+    cfg = config or wd.SimulationConfig(damping=0.0)
+    cfg.domain = domain
+    sim = wd.Simulation(b.finalize(device), dt=dt, config=cfg)
+    return sim, b, half
