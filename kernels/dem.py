@@ -305,20 +305,28 @@ def build_neighbors(
     capacity = nbr_index.shape[0]
     rev = sort_reverse[0]
     count = int(0)
-    for dz in range(-1, 2):
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                cc = wp.vec3i(c[0] + dx, c[1] + dy, c[2] + dz)
-                if cc[0] >= 0 and cc[0] < grid.dims[0] and cc[1] >= 0 and cc[1] < grid.dims[1] and cc[2] >= 0 and cc[2] < grid.dims[2]:
-                    key = cell_key(grid, cc, rev)
-                    for j in range(cell_start[key], cell_end[key]):
-                        if j != i:
-                            d = xi - x[j]
-                            cut = ri + wp.float64(radius[j]) + skin
-                            if wp.dot(d, d) < cut * cut:
-                                if count < capacity:
-                                    nbr_index[count, i] = j
-                                count += 1
+    for q in range(27):
+        # with the reversed sort order, visit cells and cell members backwards too, so that
+        # alternate_sort also changes every particle's neighbour-slot order
+        qq = q
+        if rev != 0:
+            qq = 26 - q
+        cc = wp.vec3i(c[0] + qq % 3 - 1, c[1] + (qq / 3) % 3 - 1, c[2] + qq / 9 - 1)
+        if cc[0] >= 0 and cc[0] < grid.dims[0] and cc[1] >= 0 and cc[1] < grid.dims[1] and cc[2] >= 0 and cc[2] < grid.dims[2]:
+            key = cell_key(grid, cc, rev)
+            start = cell_start[key]
+            end = cell_end[key]
+            for jj in range(start, end):
+                j = jj
+                if rev != 0:
+                    j = end - 1 - (jj - start)
+                if j != i:
+                    d = xi - x[j]
+                    cut = ri + wp.float64(radius[j]) + skin
+                    if wp.dot(d, d) < cut * cut:
+                        if count < capacity:
+                            nbr_index[count, i] = j
+                        count += 1
     if count > capacity:
         flags[ERR_NEIGHBOR_OVERFLOW] = 1
         count = capacity

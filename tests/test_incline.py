@@ -17,9 +17,11 @@ def _incline(device, theta_deg, mu, n_spheres=1, config=None):
     th = math.radians(theta_deg)
     mats, p, w = one_material(E, 0.3, rho, 0.5, mu)
     b = wd.ModelBuilder(mats, gravity=(g * math.sin(th), 0.0, -g * math.cos(th)))
-    # spheres side by side across the slope, 4 cells apart, so a re-sort permutes them
+    # spheres of different radii (so their springs differ) side by side across the slope,
+    # several cells apart, so that a re-sort permutes them
     for k in range(n_spheres):
-        b.add_particle((0.0, 10 * R * k, R), R, p)
+        r = R * (1 + 0.15 * k)
+        b.add_particle((0.0, 10 * R * k, r), r, p)
     b.add_plane((0, 0, 0), (0, 0, 1), w)
     dt = 0.1 * wd.rayleigh_time(R, rho, E, 0.3)
     return wd.Simulation(b.finalize(device), dt=dt, config=config), dt

@@ -50,7 +50,7 @@ def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wal
         for sgn in (1, -1):
             nrm = np.zeros(3)
             nrm[axis] = sgn
-            b.add_plane(-sgn * half * nrm * sgn * sgn, nrm, w)
+            b.add_plane(-half * nrm, nrm, w)
     dt = dt or 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3)
     domain = ((-2 * half, -2 * half, -d), (2 * half, 2 * half, layers * d * 2))
     cfg = config or wd.SimulationConfig(damping=0.0)

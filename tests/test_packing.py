@@ -1,0 +1,69 @@
+"""Many-bead checks: a settled column carries its weight; history survives rebuilds, re-sorts
+and a save/load round trip; Newton's third law holds exactly in the pair sums."""
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+
+from util import box_column
+
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def settled(device):
+    # 300 beads (5 x 5 x 12) of d = 2 mm, E = 10 MPa, poured into a 5.25 d square box and left
+    # to settle for 0.6 s (about 20 fall times of the column), with a weak global damping
+    # (20 /s: its force at rest is ~1e-6 of the weight) so that the bed comes to rest.
+    sim, builder, half = box_column(device, config=wd.SimulationConfig(damping=20.0, check_every=500))
+    sim.run(int(0.6 / sim._dt_host))
+    return sim
+
+
+def test_floor_and_walls_carry_the_weight(settled):
+    # Static column: the floor plus the walls carry exactly the total weight (physics.md 6).
+    # Tolerance 0.5 % (issue); at rest the residual is the beads' mean acceleration over g.
+    sim = settled
+    weight = sim.model.particle_mass_host.sum() * G
+    ke = sim.kinetic_energy()
+    assert ke < 1e-4 * weight * 2e-3  # at rest: kinetic energy << weight x d
+    fz = sim.wall_forces()[:, 2].sum()  # forces *on* the walls: the beads push down
+    assert -fz == pytest.approx(weight, rel=5e-3)
+    # the side walls carry part of it by friction (Janssen), the floor the rest
+    assert 0.0 < -sim.wall_forces()[1:, 2].sum() < 0.6 * weight
+
+
+def test_pair_forces_obey_newton_three(settled):
+    # Each pair is evaluated once in a canonical orientation by both partners, so the sum of
+    # all contact forces equals minus the force on the walls to float32 rounding (1e-6 W).
+    sim = settled
+    weight = sim.model.particle_mass_host.sum() * G
+    total = sim.forces().sum(axis=0)
+    np.testing.assert_allclose(total, -sim.wall_forces().sum(axis=0), atol=1e-5 * weight)
+
+
+def test_history_survives_rebuilds_resorting_and_reload(settled, device):
+    # The settled state is saved and loaded into (a) a plain simulation and (b) one that
+    # rebuilds its lists every 3 steps and reverses both the storage order and every
+    # particle's neighbour-slot order at each rebuild. Static friction holds the column only
+    # if every spring follows its pair: with springs dropped at rebuilds the beads creep by
+    # ~0.2 d and net forces change by ~1 m g within 3000 steps (measured). With history kept,
+    # only the float32 summation order differs: measured 1.6e-7 N (1.6e-3 m g), not growing.
+    # Bounds: 1e-2 m g on every bead's net contact force and 1e-8 m on positions.
+    state = settled.get_state()
+    cfg = dict(damping=20.0, check_every=500)
+    a, _, _ = box_column(device, config=wd.SimulationConfig(**cfg))
+    b, _, _ = box_column(device, config=wd.SimulationConfig(force_rebuild_every=3, alternate_sort=True, **cfg))
+    a.load_state(state)
+    b.load_state(state)
+    for sim in (a, b):  # the round trip is exact
+        np.testing.assert_array_equal(sim.positions(), settled.positions())
+        np.testing.assert_array_equal(sim.forces(), settled.forces())
+    steps = 3000
+    a.run(steps)
+    b.run(steps)
+    assert b.rebuilds > steps // 3
+    mg = settled.model.particle_mass_host[0] * G
+    assert np.max(np.abs(a.forces() - b.forces())) < 1e-2 * mg
+    assert np.max(np.abs(a.positions() - b.positions())) < 1e-8
