@@ -1,0 +1,47 @@
+"""Command line: `warpdem demo` (and `python -m warpdem demo`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="warpdem", description="Discrete element method for granular media on CPU and CUDA (NVIDIA Warp).")
+    p.add_argument("--version", action="version", version=f"warpdem {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="settle beads around a capped cylinder and stir them; prints the drag")
+    d.add_argument("--device", default=None, help="cpu or cuda:0 (default: Warp's default device)")
+    d.add_argument("--beads", type=int, default=4000, help="number of beads (default 4000)")
+    d.add_argument("--turns", type=float, default=1.0, help="turns of the stirrer (default 1)")
+    d.add_argument("--rate", type=float, default=1.0, help="rotation rate [turn/s] (default 1)")
+    args = p.parse_args(argv)
+    if args.command == "demo":
+        import warp as wp  # noqa: PLC0415
+
+        from .demo import run_demo  # noqa: PLC0415
+        from .errors import ConfigError, SimulationError  # noqa: PLC0415
+
+        wp.config.quiet = True
+        problems = []
+        if args.beads < 100:
+            problems.append(f"--beads = {args.beads}: must be >= 100")
+        if not args.turns > 0:
+            problems.append(f"--turns = {args.turns}: must be > 0")
+        if not 0 < args.rate <= 10:
+            problems.append(f"--rate = {args.rate}: allowed range is (0, 10] turn/s")
+        if problems:
+            print("\n".join(problems), file=sys.stderr)
+            return 2
+        try:
+            run_demo(args.device, args.beads, args.turns, args.rate)
+        except (ConfigError, SimulationError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
