@@ -606,7 +606,7 @@ def particle_forces(
         mi = 1.0 / im
     for wl in range(wall_kind.shape[0]):
         gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
-        delta = ri - float(gap)
+        delta = float(wp.float64(ri) - gap)  # in float64: the gap is ~r, the overlap ~1e-5 r
         if delta > 0.0 and im > 0.0:
             if delta > max_overlap_fraction * 2.0 * ri:
                 flags[ERR_OVERLAP] = 1

@@ -251,8 +251,6 @@ def test_sliding_then_rolling_on_triangles_closed_form(rolling):
     assert np.max(np.abs(r["fz"] / (m * G) - 1.0)) < 1e-5
 
 
-@pytest.mark.xfail(strict=True, reason="ENGINE BUG (see test_analytic_plane_overlap_precision): the analytic "
-                   "plane rounds the centre-to-wall gap to float32 before subtracting it from r")
 def test_rolling_on_triangles_matches_analytic_plane(rolling):
     a, p = rolling["mesh"], rolling["plane"]
     # same trajectory on 800 triangles as on the analytic plane (which has no edges): both
@@ -331,14 +329,15 @@ def _incline(device, cfg, theta, mu):
     sim = wd.Simulation(model, dt, cfg)
     sim.run(int(0.01 / dt))  # let the tangential spring load (transient ~1 ms)
     t1, v1 = sim.time, sim.velocities() @ u
-    orders = set()
+    orders, slip = set(), []
     for _ in range(40):
         sim.run(int(0.08 / dt / 40))
         orders.add(tuple(model.particle_id.numpy().tolist()))
+        # slip velocity of the contact point, v - c w (c = r - delta), sampled 40 times
+        slip.append(sim.velocities() @ u - (sim.angular_velocities() @ side) * (R32 - d_h))
     t2, v2 = sim.time, sim.velocities() @ u
-    slip = sim.velocities() @ u - (sim.angular_velocities() @ side) * (R32 - d_h)  # contact point
     dist = (sim.positions() - model.initial_x) @ u
-    return (v2 - v1) / (t2 - t1), v2, slip, dist, orders
+    return (v2 - v1) / (t2 - t1), v2, np.array(slip), dist, orders
 
 
 def test_incline_rolls_without_slip_across_edges(device):
@@ -351,9 +350,11 @@ def test_incline_rolls_without_slip_across_edges(device):
         a, v, slip, dist, orders = _incline(device, cfg, theta, mu)
         runs[name] = a
         # a = (5/7) g sin(theta) within 1e-3 (brief: 1 %). The lever arm r - delta instead of
-        # r shifts it by -2e-4; the spring's micro-slip is ~1e-8 m/s. Sliding would give
-        # g (sin - mu cos) = -0.04 g, losing the spring at each edge would show as slip.
+        # r shifts it by -2e-4; sliding would give g (sin - mu cos) = -0.04 g.
         assert a == pytest.approx(np.full(2, a_roll), rel=1e-3)
+        # no slip: |v - c w| < 1e-5 v at all 40 samples (measured 4e-8 v). A spring lost at
+        # each edge crossing (or carried to the wrong storage slot at a rebuild) reloads
+        # through slip: 1e-4..1e-3 v, and the acceleration alone would not show it (< 1e-3).
         assert np.max(np.abs(slip)) < 1e-5 * np.max(v)
         assert np.all(dist > 8e-3)  # crossed ~16 quads (0.5 mm) of the same flat face
         if name == "forced":
@@ -414,7 +415,12 @@ def test_bead_on_turntable(device):
     omega = alpha * n_ramp * dt
     sim.set_mesh_motion(0, omega=omega)
     n_hold = int(round(0.1 / dt))
-    sim.run(n_hold)
+    sim.run(n_hold // 2)
+    f_dev = []  # every step: the friction force stays the steady centripetal one at fan edges
+    for _ in range(n_hold - n_hold // 2):
+        sim.run(1)
+        x, f = sim.positions()[0], sim.forces()[0]
+        f_dev.append(np.linalg.norm(f[:2] + 4.0 / 49.0 * m * omega**2 * x[:2]))
     phi += 2.0 / 7.0 * omega * n_hold * dt
     x, v, f = sim.positions()[0], sim.velocities()[0], sim.forces()[0]
     fm, tm = sim.mesh_force_torque(0)
@@ -432,6 +438,9 @@ def test_bead_on_turntable(device):
     f_c = 4.0 / 49.0 * m * omega**2 * rr
     assert fm @ radial == pytest.approx(f_c, rel=1e-2)
     assert abs(tm[2]) < 1e-2 * f_c * rr
+    # at every step of the last 50 ms (two fan edges crossed): |F_h - F_c| < 2 % F_c; a
+    # spring lost at an edge would drop the friction to zero and reload it over ~1 ms
+    assert max(f_dev) < 2e-2 * f_c
     assert fm[2] == pytest.approx(-m * G, rel=1e-4)
 
 
