@@ -29,7 +29,12 @@ ERR_MESH_CONTACT_OVERFLOW = wp.constant(4)
 ERR_NAN = wp.constant(5)
 ERR_LOST = wp.constant(6)
 ERR_OVERLAP = wp.constant(7)
-NUM_FLAGS = 8
+ERR_RECORD_OVERFLOW = wp.constant(8)
+NUM_FLAGS = 9
+
+CONTACT_PARTICLE = wp.constant(0)
+CONTACT_WALL = wp.constant(1)
+CONTACT_MESH = wp.constant(2)
 
 WALL_PLANE = wp.constant(0)
 WALL_CYLINDER_INSIDE = wp.constant(1)
@@ -45,6 +50,35 @@ class PairMaterial:
     g_eff: wp.array(dtype=float)  # G* [Pa]
     beta: wp.array(dtype=float)  # ln(e)/sqrt(ln(e)^2 + pi^2) [-]
     mu: wp.array(dtype=float)  # Coulomb friction [-]
+
+
+@wp.struct
+class ContactRecord:
+    """Per-contact output of a recorded step (snapshots): each pair once, walls and meshes.
+
+    force is the force on particle id_i from its partner [N]; branch runs from the partner's
+    centre (particle) or the contact point (wall, mesh) to the centre of id_i [m]."""
+
+    enabled: int
+    count: wp.array(dtype=wp.int32)
+    kind: wp.array(dtype=wp.int32)
+    id_i: wp.array(dtype=wp.int32)
+    id_j: wp.array(dtype=wp.int32)
+    force: wp.array(dtype=wp.vec3)
+    branch: wp.array(dtype=wp.vec3d)
+
+
+@wp.func
+def record_contact(rec: ContactRecord, kind: int, id_i: int, id_j: int, force: wp.vec3, branch: wp.vec3d, flags: wp.array(dtype=wp.int32)):
+    slot = wp.atomic_add(rec.count, 0, 1)
+    if slot < rec.kind.shape[0]:
+        rec.kind[slot] = kind
+        rec.id_i[slot] = id_i
+        rec.id_j[slot] = id_j
+        rec.force[slot] = force
+        rec.branch[slot] = branch
+    else:
+        flags[ERR_RECORD_OVERFLOW] = 1
 
 
 @wp.struct
@@ -541,6 +575,7 @@ def particle_forces(
     torque: wp.array(dtype=wp.vec3),
     wall_force: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
 ):
     """One thread per particle gathers its particle-particle and analytic-wall forces.
 
@@ -590,6 +625,8 @@ def particle_forces(
             if a == i:
                 fsum = fsum + n * fn + ft
                 tsum = tsum - ca * nxft
+                if rec.enabled != 0:
+                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
             else:
                 fsum = fsum - n * fn - ft
                 tsum = tsum - cb * nxft
@@ -618,6 +655,8 @@ def particle_forces(
             fsum = fsum + force
             tsum = tsum + tq
             wp.atomic_add(wall_force, wl, -wp.vec3d(force))
+            if rec.enabled != 0:
+                record_contact(rec, CONTACT_WALL, pid_i, wl, force, wp.vec3d(n) * gap, flags)
         else:
             wall_spring[wl, i] = wp.vec3(0.0)
     f[i] = fsum
@@ -708,6 +747,8 @@ def mesh_forces(
     mesh_force: wp.array(dtype=wp.vec3d),
     mesh_torque: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
 ):
     """One thread per near-mesh particle: sphere-triangle contacts, one per surface feature.
 
@@ -818,6 +859,8 @@ def mesh_forces(
         fm = -wp.vec3d(force)
         wp.atomic_add(mesh_force, m, fm)
         wp.atomic_add(mesh_torque, m, wp.cross(cp - origin, fm))
+        if rec.enabled != 0:
+            record_contact(rec, CONTACT_MESH, particle_id[i], m, force, dvec, flags)
     for slot in range(mesh_contact_key.shape[0]):
         if slot < found:
             mesh_contact_key[slot, i] = scratch_key[slot, k]
@@ -847,3 +890,59 @@ def mark_near(near_count: wp.array(dtype=wp.int32), near_particle: wp.array(dtyp
     k = wp.tid()
     if k < near_count[0]:
         near_flag[near_particle[k]] = 1
+
+
+@wp.kernel
+def diagnostics(
+    radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    particle_id: wp.array(dtype=wp.int32),
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    mesh_contact_key: wp.array2d(dtype=wp.int32),
+    kinetic_energy: wp.array(dtype=wp.float64),
+    contacts: wp.array(dtype=wp.int32),
+):
+    """Kinetic energy [J] (translation + rotation, free particles) and contact counts
+    (particle pairs, wall, mesh), reduced on the device for the time series."""
+    i = wp.tid()
+    im = inv_mass[i]
+    if im > 0.0:
+        m = wp.float64(1.0 / im)
+        r = wp.float64(radius[i])
+        vi = wp.vec3d(v[i])
+        wi = wp.vec3d(w[i])
+        e = wp.float64(0.5) * m * (wp.dot(vi, vi) + wp.float64(0.4) * r * r * wp.dot(wi, wi))
+        wp.atomic_add(kinetic_energy, 0, e)
+    xi = x[i]
+    pid = particle_id[i]
+    n_pp = int(0)
+    for s in range(nbr_count[i]):
+        j = nbr_index[s, i]
+        if particle_id[j] > pid:
+            d = xi - x[j]
+            rs = wp.float64(radius[i]) + wp.float64(radius[j])
+            if wp.dot(d, d) < rs * rs:
+                n_pp += 1
+    n_w = int(0)
+    for wl in range(wall_kind.shape[0]):
+        gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
+        if gap < wp.float64(radius[i]):
+            n_w += 1
+    n_m = int(0)
+    for s in range(mesh_contact_key.shape[0]):
+        if mesh_contact_key[s, i] >= 0:
+            n_m += 1
+    if n_pp > 0:
+        wp.atomic_add(contacts, 0, n_pp)
+    if n_w > 0:
+        wp.atomic_add(contacts, 1, n_w)
+    if n_m > 0:
+        wp.atomic_add(contacts, 2, n_m)

@@ -33,6 +33,7 @@ ERROR_TEXT = {
     5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
     6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
     7: "an overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large, a bead tunnelled, or beads were inserted overlapping",
+    8: "a recorded step found more contacts than max_recorded_contacts = {max_recorded_contacts}: raise SimulationConfig.max_recorded_contacts",
 }
 
 
@@ -47,6 +48,7 @@ class SimulationConfig:
     max_mesh_contacts: mesh-contact history slots per particle (distinct features touched).
     max_near_mesh_particles: particles that may be near a mesh at once (default: all).
     max_overlap_fraction: an overlap above this fraction of the pair's diameter stops the run.
+    max_recorded_contacts: capacity of the contact list of a recorded step (default 8 N + 1024).
     domain: ((x0, y0, z0), (x1, y1, z1)) [m]; a particle leaving it stops the run. Also the
         box of the cell grid. Default: no check, grid over the initial bounding box.
     damping: global viscous damping rate [1/s] on v and w (0: off).
@@ -63,6 +65,7 @@ class SimulationConfig:
     max_mesh_contacts: int = 6
     max_near_mesh_particles: int | None = None
     max_overlap_fraction: float = 0.05
+    max_recorded_contacts: int | None = None
     domain: tuple | None = None
     damping: float = 0.0
     check_every: int = 100
@@ -159,6 +162,8 @@ class Simulation:
         problems = cfg.problems(d_max)
         if not (isinstance(dt, (float, int)) and dt > 0 and math.isfinite(dt)):
             problems.append(f"dt = {dt!r}: must be a positive number of seconds")
+        if cfg.max_recorded_contacts is not None and not (isinstance(cfg.max_recorded_contacts, (int, np.integer)) and cfg.max_recorded_contacts >= 1):
+            problems.append(f"max_recorded_contacts = {cfg.max_recorded_contacts!r}: must be an integer >= 1")
         if problems:
             raise ConfigError(problems)
         self.model = model
@@ -183,6 +188,10 @@ class Simulation:
         self.mesh_force = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.mesh_torque = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.wall_force = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
+        self.diag_ke = wp.zeros(1, dtype=wp.float64, device=dev)
+        self.diag_contacts = wp.zeros(3, dtype=wp.int32, device=dev)
+        self._rec_off = self._contact_record(1, enabled=False)
+        self._rec_on = None
         self._setup_grid()
         self._setup_sort_buffers()
         self._record_launches()
@@ -224,6 +233,18 @@ class Simulation:
         else:
             self._domain = (wp.vec3d(0.0, 0.0, 0.0), wp.vec3d(0.0, 0.0, 0.0), 0)
 
+    def _contact_record(self, capacity, enabled):
+        dev = self.device
+        r = dem.ContactRecord()
+        r.enabled = int(enabled)
+        r.count = wp.zeros(1, dtype=wp.int32, device=dev)
+        r.kind = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        r.id_i = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        r.id_j = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        r.force = wp.zeros(capacity, dtype=wp.vec3, device=dev)
+        r.branch = wp.zeros(capacity, dtype=wp.vec3d, device=dev)
+        return r
+
     def _setup_sort_buffers(self):
         n = self.model.particle_count
         dev = self.device
@@ -245,9 +266,12 @@ class Simulation:
         half_skin_sq = wp.float64((0.5 * self.skin) ** 2)
         L = {}
 
+        self._launch_inputs, self._launch_kernels, self._launch_dims = {}, {}, {}
+
         def rec(name, kernel, dim, inputs):
             if (dim if isinstance(dim, int) else min(dim)) > 0:
                 L[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=dev, record_cmd=True)
+                self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
 
         rec("clock", dem.advance_clock, 1, [self.dt, st.time, st.step, int(cfg.force_rebuild_every), m.mesh_omega, m.mesh_velocity,
                                             st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.wall_force, self.flags])
@@ -262,7 +286,7 @@ class Simulation:
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt,
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
-                                                st.particle_f, st.particle_t, self.wall_force, self.flags])
+                                                st.particle_f, st.particle_t, self.wall_force, self.flags, self._rec_off])
         if m.mesh_count:
             rec("mforces", dem.mesh_forces, c.near_capacity, [
                 m.particle_radius, m.particle_inv_mass, m.particle_material, m.pairs, m.tri_indices, m.tri_edges, m.tri_group, m.tri_mesh,
@@ -270,7 +294,7 @@ class Simulation:
                 m.mesh_pivot, m.mesh_axis, m.mesh_omega, m.mesh_velocity, st.mesh_offset, self.vertex_world, float(cfg.max_overlap_fraction),
                 self.dt, st.particle_x, st.particle_v, st.particle_w, c.near_count, c.near_particle, c.near_ntris, c.near_tris,
                 c.scratch_key, c.scratch_point, c.scratch_tri, c.scratch_spring, c.mesh_contact_key, c.mesh_contact_spring,
-                st.particle_f, st.particle_t, self.mesh_force, self.mesh_torque, self.flags])
+                st.particle_f, st.particle_t, self.mesh_force, self.mesh_torque, self.flags, m.particle_id, self._rec_off])
             rec("bounds", dem.mesh_bounds, m.mesh_count, [m.mesh_vertex_start, self.vertex_world, self.mesh_lo, self.mesh_hi])
             rec("candidates", dem.build_mesh_candidates, n, [st.particle_x, m.particle_radius, wp.float64(self.skin), m.mesh_tri_start, self.mesh_lo,
                                                              self.mesh_hi, m.tri_indices, self.vertex_world, c.near_count, c.near_particle,
@@ -285,6 +309,9 @@ class Simulation:
                                                   self.cell_start, self.cell_end, c.nbr_count, c.nbr_index, self.flags])
         rec("remap", dem.remap_pair_history, n, [m.particle_id, c.nbr_count, c.nbr_index, c.stash_count, c.stash_partner, c.stash_spring,
                                                  c.pair_spring])
+        rec("diagnostics", dem.diagnostics, n, [m.particle_radius, m.particle_inv_mass, m.particle_id, m.wall_kind, m.wall_point, m.wall_axis,
+                                                m.wall_radius, st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index,
+                                                c.mesh_contact_key, self.diag_ke, self.diag_contacts])
         rec("at_build", dem.finish_rebuild, n, [st.particle_x, self.x_at_build])
         rec("rebuild_flags", dem.finish_rebuild_flags, 1, [self.flags, self.rebuild_count, int(cfg.alternate_sort), self.sort_reverse])
         def gathers(arrays):
@@ -391,6 +418,47 @@ class Simulation:
         tmp_v = wp.clone(self.sort_values)
         wp.utils.radix_sort_pairs(tmp_k, tmp_v, n)
 
+    def record_step(self) -> dict:
+        """Advance one step (eagerly) and return its contact list, in persistent ids:
+        kind (0 particle, 1 wall, 2 mesh), id_i, id_j (particle id, wall or mesh index),
+        force on id_i from id_j [N], branch vector towards the centre of id_i [m]. The step
+        is bitwise the same as an unrecorded one."""
+        if self._rec_on is None:
+            cap = self.config.max_recorded_contacts or 8 * self.model.particle_count + 1024
+            self._rec_on = self._contact_record(cap, enabled=True)
+            self._rec_launches = {}
+            for name in ("pforces", "mforces"):
+                if name in self._launches:
+                    inputs = list(self._launch_inputs[name])
+                    inputs[-1] = self._rec_on
+                    self._rec_launches[name] = wp.launch(self._launch_kernels[name], dim=self._launch_dims[name], inputs=inputs,
+                                                         device=self.device, record_cmd=True)
+        self._rec_on.count.zero_()
+        self._launch("clock")
+        self._launch("vertices")
+        self._launch("begin")
+        wp.capture_if(self.flags, on_true=self._rebuild)
+        for name in ("pforces", "mforces"):
+            if name in self._rec_launches:
+                self._rec_launches[name].launch()
+        self._launch("end")
+        self._steps_done += 1
+        self.check()
+        k = min(int(self._rec_on.count.numpy()[0]), self._rec_on.kind.shape[0])
+        r = self._rec_on
+        return {"kind": r.kind.numpy()[:k].copy(), "id_i": r.id_i.numpy()[:k].copy(), "id_j": r.id_j.numpy()[:k].copy(),
+                "force": r.force.numpy()[:k].astype(np.float64), "branch": r.branch.numpy()[:k].copy()}
+
+    def diagnostics(self) -> dict:
+        """Kinetic energy [J] and numbers of particle-particle, wall and mesh contacts, reduced
+        on the device (one small read)."""
+        self.diag_ke.zero_()
+        self.diag_contacts.zero_()
+        self._launch("diagnostics")
+        c = self.diag_contacts.numpy()
+        return {"kinetic_energy": float(self.diag_ke.numpy()[0]), "contacts_particle": int(c[0]), "contacts_wall": int(c[1]),
+                "contacts_mesh": int(c[2])}
+
     def check(self):
         """Raise SimulationError if any device error flag is set (one small device read)."""
         flags = self.flags.numpy()
@@ -398,6 +466,7 @@ class Simulation:
         if bad:
             cfg = {f.name: getattr(self.config, f.name) for f in fields(self.config)}
             cfg["max_near_mesh_particles"] = self.contacts.near_capacity
+            cfg["max_recorded_contacts"] = self._rec_on.kind.shape[0] if self._rec_on is not None else None
             raise SimulationError([ERROR_TEXT[k].format(**cfg) for k in bad], step=self.step_count)
 
     # ------------------------------------------------------------------ runtime parameters
@@ -453,12 +522,46 @@ class Simulation:
         out["mesh_spring"] = ms[m_s, m_i]
         return out
 
+    def _exact_arrays(self) -> dict:
+        """Every device array whose value carries into the next step, by name."""
+        st, c, m = self.state, self.contacts, self.model
+        arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
+        arrays.update({f"contacts.{k}": v for k, v in vars(c).items() if isinstance(v, wp.array) and not k.startswith(("stash", "scratch"))})
+        for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity"):
+            arrays[f"model.{k}"] = getattr(m, k)
+        for k in ("dt", "flags", "rebuild_count", "sort_reverse", "x_at_build", "vertex_world", "vertex_at_build"):
+            arrays[f"sim.{k}"] = getattr(self, k)
+        return arrays
+
+    def exact_state(self) -> dict:
+        """A bit-exact copy of the simulation in its storage order (numpy arrays by name): restoring
+        it with `restore_exact_state` on the same device continues bitwise as if never stopped.
+        `get_state` is the portable, device-independent form."""
+        out = {k: a.numpy().copy() for k, a in self._exact_arrays().items()}
+        out["sim.dt_host"] = np.array(self._dt_host)
+        return out
+
+    def restore_exact_state(self, d: dict):
+        arrays = self._exact_arrays()
+        missing = sorted(set(arrays) - set(d))
+        if missing:
+            raise ConfigError([f"exact state lacks {missing[:5]}: it was written by another model or version"])
+        for k, a in arrays.items():
+            if d[k].shape != a.shape:
+                raise ConfigError([f"exact state: {k} has shape {d[k].shape}, the simulation {a.shape} (another model?)"])
+            a.assign(d[k])
+        self._dt_host = float(d["sim.dt_host"])
+        self.check()
+
     def load_state(self, d: dict):
         """Restore a state from `get_state` (same model: same particles, walls and meshes)."""
         n = self.model.particle_count
-        if len(d["particle_x"]) != n:
-            raise ConfigError([f"state has {len(d['particle_x'])} particles, the model {n}"])
+        n_state = len(d["particle_x"])
+        if n_state > n:
+            raise ConfigError([f"state has {n_state} particles, the model only {n}"])
         st, c, m = self.state, self.contacts, self.model
+        if n_state < n or len(d["mesh_angle"]) != m.mesh_count:
+            d = _extend_state(d, m)
         # back to persistent-id storage order, so the rows below are indexed by id
         self.perm.assign(self._order().astype(np.int32))
         self._permute(self._gathers)
@@ -579,3 +682,46 @@ class Simulation:
                 if a < b:
                     out.append((a, b))
         return np.array(sorted(out), dtype=np.int64).reshape(-1, 2)
+
+
+def _extend_state(d: dict, m: Model) -> dict:
+    """A state of the first particles (and meshes) of `m`, padded with the model's initial
+    values for the particles and meshes added since (ids are appended, never renumbered)."""
+    d = dict(d)
+    n_state, n = len(d["particle_x"]), m.particle_count
+    init = {"particle_x": m.initial_x, "particle_v": m.initial_v, "particle_w": m.initial_w}
+    for name in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "particle_f_ext"):
+        full = np.zeros((n, 3), dtype=np.asarray(d[name]).dtype)
+        if name in init:
+            full[:] = init[name]
+        full[:n_state] = d[name]
+        d[name] = full
+    k = len(d["mesh_angle"])
+    if k != m.mesh_count:
+        if k > m.mesh_count:
+            raise ConfigError([f"state has {k} meshes, the model only {m.mesh_count}"])
+        d["mesh_angle"] = np.concatenate([d["mesh_angle"], np.zeros(m.mesh_count - k)])
+        d["mesh_offset"] = np.concatenate([np.asarray(d["mesh_offset"]).reshape(-1, 3), np.zeros((m.mesh_count - k, 3))])
+        d["mesh_omega"] = np.concatenate([d["mesh_omega"], m.mesh_omega.numpy()[k:]])
+        d["mesh_velocity"] = np.concatenate([np.asarray(d["mesh_velocity"]).reshape(-1, 3), m.mesh_velocity.numpy()[k:]])
+    return d
+
+
+def subset_state(d: dict, keep) -> dict:
+    """The state restricted to particles `keep` (ids, ascending), renumbered 0..len(keep)-1,
+    with the contact history of the removed particles dropped."""
+    keep = np.asarray(keep, dtype=np.int64)
+    new_id = -np.ones(len(d["particle_x"]), dtype=np.int64)
+    new_id[keep] = np.arange(len(keep))
+    out = dict(d)
+    for name in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "particle_f_ext"):
+        out[name] = np.asarray(d[name])[keep]
+    pairs = np.asarray(d["pair_ids"]).reshape(-1, 2)
+    ok = (new_id[pairs[:, 0]] >= 0) & (new_id[pairs[:, 1]] >= 0)
+    out["pair_ids"], out["pair_spring"] = new_id[pairs[ok]], np.asarray(d["pair_spring"])[ok]
+    for key in ("wall", "mesh"):
+        ids = np.asarray(d[f"{key}_ids"]).reshape(-1, 2)
+        ok = new_id[ids[:, 0]] >= 0
+        out[f"{key}_ids"] = np.column_stack([new_id[ids[ok, 0]], ids[ok, 1]])
+        out[f"{key}_spring"] = np.asarray(d[f"{key}_spring"])[ok]
+    return out
