@@ -108,6 +108,7 @@ def advance_clock(
     mesh_force: wp.array(dtype=wp.vec3d),
     mesh_torque: wp.array(dtype=wp.vec3d),
     wall_force: wp.array(dtype=wp.vec3d),
+    wall_torque: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
 ):
     """One thread: advance time, the prescribed mesh motion, and clear the force reductions."""
@@ -124,6 +125,7 @@ def advance_clock(
         mesh_torque[m] = wp.vec3d(0.0, 0.0, 0.0)
     for w in range(wall_force.shape[0]):
         wall_force[w] = wp.vec3d(0.0, 0.0, 0.0)
+        wall_torque[w] = wp.vec3d(0.0, 0.0, 0.0)
 
 
 @wp.kernel
@@ -574,6 +576,7 @@ def particle_forces(
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     wall_force: wp.array(dtype=wp.vec3d),
+    wall_torque: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
 ):
@@ -654,7 +657,9 @@ def particle_forces(
             wall_spring[wl, i] = spring
             fsum = fsum + force
             tsum = tsum + tq
-            wp.atomic_add(wall_force, wl, -wp.vec3d(force))
+            fw = -wp.vec3d(force)
+            wp.atomic_add(wall_force, wl, fw)
+            wp.atomic_add(wall_torque, wl, wp.cross(xi - wp.vec3d(n) * gap, fw))
             if rec.enabled != 0:
                 record_contact(rec, CONTACT_WALL, pid_i, wl, force, wp.vec3d(n) * gap, flags)
         else:
@@ -908,9 +913,11 @@ def diagnostics(
     nbr_index: wp.array2d(dtype=wp.int32),
     mesh_contact_key: wp.array2d(dtype=wp.int32),
     kinetic_energy: wp.array(dtype=wp.float64),
+    angular_momentum: wp.array(dtype=wp.vec3d),
     contacts: wp.array(dtype=wp.int32),
 ):
-    """Kinetic energy [J] (translation + rotation, free particles) and contact counts
+    """Kinetic energy [J] (translation + rotation, free particles), angular momentum about
+    the origin [kg m^2/s] and contact counts
     (particle pairs, wall, mesh), reduced on the device for the time series."""
     i = wp.tid()
     im = inv_mass[i]
@@ -921,6 +928,7 @@ def diagnostics(
         wi = wp.vec3d(w[i])
         e = wp.float64(0.5) * m * (wp.dot(vi, vi) + wp.float64(0.4) * r * r * wp.dot(wi, wi))
         wp.atomic_add(kinetic_energy, 0, e)
+        wp.atomic_add(angular_momentum, 0, m * wp.cross(x[i], vi) + wp.float64(0.4) * m * r * r * wi)
     xi = x[i]
     pid = particle_id[i]
     n_pp = int(0)

@@ -188,7 +188,9 @@ class Simulation:
         self.mesh_force = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.mesh_torque = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.wall_force = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
+        self.wall_torque = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
         self.diag_ke = wp.zeros(1, dtype=wp.float64, device=dev)
+        self.diag_l = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.diag_contacts = wp.zeros(3, dtype=wp.int32, device=dev)
         self._rec_off = self._contact_record(1, enabled=False)
         self._rec_on = None
@@ -274,7 +276,7 @@ class Simulation:
                 self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
 
         rec("clock", dem.advance_clock, 1, [self.dt, st.time, st.step, int(cfg.force_rebuild_every), m.mesh_omega, m.mesh_velocity,
-                                            st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.wall_force, self.flags])
+                                            st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.wall_force, self.wall_torque, self.flags])
         rec("vertices", dem.update_mesh_vertices, m.mesh_vertex_count, [m.vertex_local, m.vertex_mesh, m.mesh_pivot, m.mesh_axis, st.mesh_angle,
                                                                       st.mesh_offset, self.vertex_at_build, half_skin_sq, self.vertex_world, self.flags])
         lo, hi, check = self._domain
@@ -286,7 +288,7 @@ class Simulation:
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt,
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
-                                                st.particle_f, st.particle_t, self.wall_force, self.flags, self._rec_off])
+                                                st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
         if m.mesh_count:
             rec("mforces", dem.mesh_forces, c.near_capacity, [
                 m.particle_radius, m.particle_inv_mass, m.particle_material, m.pairs, m.tri_indices, m.tri_edges, m.tri_group, m.tri_mesh,
@@ -311,7 +313,7 @@ class Simulation:
                                                  c.pair_spring])
         rec("diagnostics", dem.diagnostics, n, [m.particle_radius, m.particle_inv_mass, m.particle_id, m.wall_kind, m.wall_point, m.wall_axis,
                                                 m.wall_radius, st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index,
-                                                c.mesh_contact_key, self.diag_ke, self.diag_contacts])
+                                                c.mesh_contact_key, self.diag_ke, self.diag_l, self.diag_contacts])
         rec("at_build", dem.finish_rebuild, n, [st.particle_x, self.x_at_build])
         rec("rebuild_flags", dem.finish_rebuild_flags, 1, [self.flags, self.rebuild_count, int(cfg.alternate_sort), self.sort_reverse])
         def gathers(arrays):
@@ -450,14 +452,15 @@ class Simulation:
                 "force": r.force.numpy()[:k].astype(np.float64), "branch": r.branch.numpy()[:k].copy()}
 
     def diagnostics(self) -> dict:
-        """Kinetic energy [J] and numbers of particle-particle, wall and mesh contacts, reduced
-        on the device (one small read)."""
+        """Kinetic energy [J], angular momentum about the origin [kg m^2/s] and the numbers of
+        particle-particle, wall and mesh contacts, reduced on the device (one small read)."""
         self.diag_ke.zero_()
+        self.diag_l.zero_()
         self.diag_contacts.zero_()
         self._launch("diagnostics")
         c = self.diag_contacts.numpy()
-        return {"kinetic_energy": float(self.diag_ke.numpy()[0]), "contacts_particle": int(c[0]), "contacts_wall": int(c[1]),
-                "contacts_mesh": int(c[2])}
+        return {"kinetic_energy": float(self.diag_ke.numpy()[0]), "angular_momentum": self.diag_l.numpy()[0].copy(),
+                "contacts_particle": int(c[0]), "contacts_wall": int(c[1]), "contacts_mesh": int(c[2])}
 
     def check(self):
         """Raise SimulationError if any device error flag is set (one small device read)."""
@@ -656,6 +659,10 @@ class Simulation:
     def wall_forces(self) -> np.ndarray:
         """(W, 3) force [N] on each analytic wall, last step."""
         return self.wall_force.numpy().copy()
+
+    def wall_torques(self) -> np.ndarray:
+        """(W, 3) torque [N m] about the world origin on each analytic wall, last step."""
+        return self.wall_torque.numpy().copy()
 
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy [J] (float64 sum on the host)."""
