@@ -17,7 +17,43 @@ def main(argv=None) -> int:
     d.add_argument("--beads", type=int, default=4000, help="number of beads (default 4000)")
     d.add_argument("--turns", type=float, default=1.0, help="turns of the stirrer (default 1)")
     d.add_argument("--rate", type=float, default=1.0, help="rotation rate [turn/s] (default 1)")
+    r = sub.add_parser("run", help="run a scenario file (YAML) and write an HDF5 file")
+    r.add_argument("scenario", help="scenario file (YAML), see docs/scenarios.md")
+    r.add_argument("-o", "--output", default=None, help="output HDF5 file (default: <scenario name>.h5)")
+    r.add_argument("--device", default=None, help="cpu or cuda:0 (default: Warp's default device)")
+    r.add_argument("--resume", action="store_true", help="continue from <output>.ckpt")
+    i = sub.add_parser("info", help="summarise an output file")
+    i.add_argument("file")
     args = p.parse_args(argv)
+    if args.command in ("run", "info"):
+        import warp as wp  # noqa: PLC0415
+
+        from .errors import ConfigError, SimulationError  # noqa: PLC0415
+
+        wp.config.quiet = True
+        try:
+            if args.command == "info":
+                from .runner import info  # noqa: PLC0415
+
+                print(info(args.file))
+                return 0
+            from .scenario import Scenario  # noqa: PLC0415
+
+            scn = Scenario.from_yaml(args.scenario)
+            out = args.output or scn.resolved["name"] + ".h5"
+            summary = scn.run(out, device=args.device, resume=args.resume)
+            print(f"wrote {out}")
+            for k in ("bead_count", "packing_fraction", "free_surface_height", "depth_over_L", "drag_first_half_turn", "drag_stationary",
+                      "drag_first_half_turn_dimensionless", "drag_stationary_dimensionless"):
+                if k in summary:
+                    print(f"  {k} = {summary[k]:.5g}")
+            return 0
+        except ConfigError as exc:
+            print("error: invalid input:\n" + "\n".join("  " + p for p in exc.problems), file=sys.stderr)
+            return 2
+        except SimulationError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
     if args.command == "demo":
         import warp as wp  # noqa: PLC0415
 

@@ -1,0 +1,577 @@
+"""The stirring experiment, stage by stage, with HDF5 output and checkpoint/restart.
+
+Stages (as in Guillard et al. 2015):
+  1 pour_below      beads inserted on a loose jittered lattice fall and settle up to the
+                    level of the cylinder bottom
+  2 place_cylinder  the stirrer mesh is added at rest; beads that would overlap it are removed
+  3 pour_above      the remaining beads are inserted above and fall around the cylinder
+  4 settle          until the mean kinetic energy per bead falls below settle.ke_per_bead;
+                    then the free surface and packing fraction are measured
+  5 rotate          the stirrer turns about the vertical axis; drag F = 4 M / L, time series,
+                    snapshots with the contact list
+Bead insertion happens between simulations (a new `Simulation` with the added beads, the
+state and contact history carried over by persistent id), never inside the step loop.
+
+Checkpoints (`<output>.ckpt`, written to a temporary file and renamed) hold the bit-exact
+simulation state, the random-generator state, the stage and the time series so far: a killed
+run loses at most one checkpoint interval, and on the CPU a resumed run reproduces the time
+series of an uninterrupted one bitwise.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import warp as wp
+
+from . import __version__
+from .errors import ConfigError, SimulationError
+from .mesh import capped_cylinder, load_mesh
+from .model import ModelBuilder
+from .scenario import Scenario
+from .simulation import Simulation, SimulationConfig, subset_state
+
+STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "rotate", "done"]
+TIMESERIES = [
+    "step", "stage", "time", "turns", "torque_z", "drag_force", "force_x", "force_y", "force_z", "kinetic_energy",
+    "contacts", "contacts_particle", "contacts_wall", "contacts_mesh", "floor_load", "wall_load", "wall_torque_z",
+    "angular_momentum_z",
+]
+TIMESERIES_UNITS = {
+    "step": "-", "stage": "index into STAGES", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
+    "force_y": "N", "force_z": "N", "kinetic_energy": "J", "contacts": "-", "contacts_particle": "-", "contacts_wall": "-",
+    "contacts_mesh": "-", "floor_load": "N", "wall_load": "N", "wall_torque_z": "N m", "angular_momentum_z": "kg m2/s",
+}
+
+
+class Log:
+    """Progress to stderr: one rewritten line on a terminal, else a line every few seconds."""
+
+    def __init__(self, every: float, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.every = every
+        self.last = 0.0
+
+    def info(self, msg):
+        if self.tty:
+            self.stream.write("\r\033[K")
+        self.stream.write(msg + "\n")
+        self.stream.flush()
+
+    def progress(self, msg, force=False):
+        now = time.monotonic()
+        if self.tty:
+            self.stream.write("\r\033[K" + msg)
+            self.stream.flush()
+        elif force or now - self.last >= self.every:
+            self.stream.write(msg + "\n")
+            self.stream.flush()
+            self.last = now
+
+
+def _segment_points_distance(p, a, b):
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def _points_triangles_distance(p, tri):
+    """Distance of points (N,3) to the nearest of triangles (T,3,3), vectorised (numpy)."""
+    best = np.full(len(p), np.inf)
+    for k in range(0, len(tri), 64):
+        t = tri[k : k + 64]
+        a, b, c = t[:, 0][None], t[:, 1][None], t[:, 2][None]
+        q = p[:, None, :]
+        ab, ac = b - a, c - a
+        nrm = np.cross(ab, ac)
+        nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+        dist_plane = np.abs(np.sum((q - a) * nrm, axis=-1))
+        proj = q - np.sum((q - a) * nrm, axis=-1, keepdims=True) * nrm
+
+        def inside(u, v, w):
+            return np.sum(np.cross(v - u, proj - u) * nrm, axis=-1) >= 0
+
+        face = inside(a, b, c) & inside(b, c, a) & inside(c, a, b)
+        d = np.where(face, dist_plane, np.inf)
+        for u, v in ((a, b), (b, c), (c, a)):
+            uv = v - u
+            s = np.clip(np.sum((q - u) * uv, axis=-1) / np.sum(uv * uv, axis=-1), 0, 1)
+            d = np.minimum(d, np.linalg.norm(q - (u + s[..., None] * uv), axis=-1))
+        best = np.minimum(best, d.min(axis=1))
+    return best
+
+
+class Runner:
+    def __init__(self, scenario: Scenario, output: str, device=None, log: Log | None = None):
+        self.scn = scenario
+        self.r = scenario.resolved
+        self.der = self.r["derived"]
+        self.output = output
+        self.ckpt = output + ".ckpt"
+        self.device = wp.get_device(device)
+        self.log = log or Log(self.r["output"]["progress_every_seconds"])
+        b = self.r["beads"]
+        self.d = b["d"]
+        self.radius = 0.5 * self.d
+        self.mats, self.bead, self.wall, self.cyl = scenario.materials()
+        self.stirrer = self._stirrer_mesh()
+        eng = self.r["engine"]
+        self.every = self.r["output"]["timeseries_every"]
+        block = min(eng["check_every"], self.every)
+        if self.every % block:
+            raise ConfigError([f"output.timeseries_every = {self.every}: must be a multiple of engine.check_every = {eng['check_every']}"])
+        self.block = block
+        self.rng = np.random.default_rng(self.r["seed"])
+        self.rows = {k: [] for k in TIMESERIES}
+        self.meta = {"stage": "pour_below", "snapshot_index": 0, "summary": {}, "t_rot0": None, "next_snapshot_turn": None}
+        self.sim: Simulation | None = None
+        self.with_mesh = False
+        self.domain = None
+        self._last_ckpt_wall = time.monotonic()
+        self._last_ckpt_step = 0
+
+    # ------------------------------------------------------------------ geometry and model
+    def _stirrer_mesh(self):
+        st = self.r["stirrer"]
+        z = self.der["axis_height"]
+        if st["stl"]:
+            m = load_mesh(os.path.join(self.scn.base_dir, st["stl"]), scale=st["stl_scale"], name="stirrer")
+            return m.transformed(translation=(0.0, 0.0, z))
+        return capped_cylinder(0.5 * st["diameter"], st["length"], st["facets"], st["segments"], center=(0, 0, z), axis=(1, 0, 0), name="stirrer")
+
+    def _make_sim(self, positions, with_mesh, domain):
+        b = ModelBuilder(self.mats)
+        b.add_plane((0, 0, 0), (0, 0, 1), self.wall)  # wall 0: floor
+        b.add_cylinder_wall((0, 0, 0), (0, 0, 1), self.der["container_radius"], self.wall, inside=True)  # wall 1: side
+        if with_mesh:
+            b.add_mesh(self.stirrer, self.cyl, pivot=(0, 0, self.der["axis_height"]), axis=(0, 0, 1), omega=0.0)
+        b.add_particles(positions, self.radius, self.bead)
+        eng = self.r["engine"]
+        cfg = SimulationConfig(skin=eng["skin"] or 0.2 * self.d, max_neighbors=eng["max_neighbors"], max_mesh_candidates=eng["max_mesh_candidates"],
+                               max_mesh_contacts=eng["max_mesh_contacts"], max_overlap_fraction=eng["max_overlap_fraction"],
+                               domain=domain, check_every=self.block)
+        self.with_mesh = with_mesh
+        self.domain = domain
+        return Simulation(b.finalize(self.device), dt=self.der["dt"], config=cfg)
+
+    def _domain(self, top):
+        R = self.der["container_radius"]
+        zmax = max(top, self.r["container"]["height"]) + 10 * self.d
+        return ((-R - self.d, -R - self.d, -self.d), (R + self.d, R + self.d, zmax))
+
+    def _lattice(self, count, z0):
+        """`count` bead centres on a jittered square lattice, layer by layer from z0 upwards,
+        inside the container and clear of the stirrer, without overlaps (spacing - 2 jitter >= 1.01 d)."""
+        f = self.r["fill"]
+        s = f["lattice_spacing"] * self.d
+        jit = f["jitter"] * self.d
+        R = self.der["container_radius"] - self.radius - jit - 0.01 * self.d
+        n = int(2 * R / s) + 1
+        g = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2) - 0.5 * (n - 1)) * s
+        g = g[np.hypot(g[:, 0], g[:, 1]) <= R]
+        st = self.r["stirrer"]
+        L, D, za = st["length"], st["diameter"], self.der["axis_height"]
+        reach = math.hypot(0.5 * L, 0.5 * D) + self.radius + jit + 0.05 * self.d
+        out = []
+        z = z0
+        total = 0
+        while total < count:
+            layer = np.column_stack([g, np.full(len(g), z)])
+            if self.with_mesh and abs(z - za) < reach:
+                if st["stl"]:
+                    clear = _points_triangles_distance(layer, self.stirrer.vertices[self.stirrer.triangles]) > self.radius + jit + 0.05 * self.d
+                else:
+                    a, b = np.array([-L / 2, 0, za]), np.array([L / 2, 0, za])
+                    clear = _segment_points_distance(layer, a, b) > 0.5 * D + self.radius + jit + 0.05 * self.d
+                layer = layer[clear]
+            layer = layer + np.column_stack([self.rng.uniform(-jit, jit, (len(layer), 3))])
+            out.append(layer[: count - total])
+            total += len(out[-1])
+            z += s
+        return np.vstack(out) if out else np.zeros((0, 3))
+
+    # ------------------------------------------------------------------ measurement
+    def free_surface(self, x):
+        """Mean over 2 d x 2 d columns (inside 0.8 R) of the highest bead top [m]."""
+        R = self.der["container_radius"]
+        sel = np.hypot(x[:, 0], x[:, 1]) < 0.8 * R
+        cell = 2 * self.d
+        ij = np.floor(x[sel, :2] / cell).astype(np.int64)
+        key = ij[:, 0] * 100003 + ij[:, 1]
+        order = np.argsort(key)
+        key, top = key[order], x[sel, 2][order] + self.radius
+        starts = np.r_[0, np.nonzero(np.diff(key))[0] + 1]
+        return float(np.maximum.reduceat(top, starts).mean())
+
+    def packing_fraction(self, x, z_surface):
+        """Bead volume (by centres) over the volume of r < 0.8 R, 3 d < z < z_s - 3 d, leaving out
+        the horizontal band |z - z_axis| < D/2 + 3 d that the stirrer sweeps."""
+        R = self.der["container_radius"]
+        za = self.der["axis_height"]
+        band = 0.5 * self.r["stirrer"]["diameter"] + 3 * self.d
+        lo, hi = 3 * self.d, z_surface - 3 * self.d
+        sel = (np.hypot(x[:, 0], x[:, 1]) < 0.8 * R) & (x[:, 2] > lo) & (x[:, 2] < hi) & (np.abs(x[:, 2] - za) >= band)
+        height = (hi - lo) - max(0.0, min(hi, za + band) - max(lo, za - band))
+        vol = math.pi * (0.8 * R) ** 2 * height
+        return float(np.sum(sel) * math.pi * self.d**3 / 6 / vol) if vol > 0 else float("nan")
+
+    # ------------------------------------------------------------------ time series and output
+    def _row(self, stage_index):
+        sim = self.sim
+        dg = sim.diagnostics()
+        omega = self.der["omega"]
+        if self.with_mesh:
+            f, tq = sim.mesh_force_torque(0)
+        else:
+            f, tq = np.zeros(3), np.zeros(3)
+        wf, wt = sim.wall_forces(), sim.wall_torques()
+        turns = 0.0
+        if self.meta["t_rot0"] is not None:
+            turns = float(sim.state.mesh_angle.numpy()[0]) / (2 * math.pi)
+        torque = -float(tq[2]) * math.copysign(1.0, omega)  # resisting the rotation: positive
+        vals = {
+            "step": sim.step_count, "stage": stage_index, "time": sim.time, "turns": turns, "torque_z": torque,
+            "drag_force": 4 * torque / self.r["stirrer"]["length"], "force_x": float(f[0]), "force_y": float(f[1]), "force_z": float(f[2]),
+            "kinetic_energy": dg["kinetic_energy"], "contacts": dg["contacts_particle"] + dg["contacts_wall"] + dg["contacts_mesh"],
+            "contacts_particle": dg["contacts_particle"], "contacts_wall": dg["contacts_wall"], "contacts_mesh": dg["contacts_mesh"],
+            "floor_load": -float(wf[0, 2]), "wall_load": -float(wf[1, 2]), "wall_torque_z": float(wt[:, 2].sum()),
+            "angular_momentum_z": float(dg["angular_momentum"][2]),
+        }
+        for k in TIMESERIES:
+            self.rows[k].append(vals[k])
+        return vals
+
+    def _h5(self, mode="a"):
+        import h5py  # noqa: PLC0415
+
+        return h5py.File(self.output, mode)
+
+    def _write_header(self):
+        import h5py  # noqa: PLC0415
+
+        with self._h5("w") as h:
+            h.attrs["scenario"] = self.scn.to_text()
+            h.attrs["warpdem_version"] = __version__
+            h.attrs["warp_version"] = wp.__version__
+            h.attrs["device"] = f"{self.device} ({self.device.name})"
+            h.attrs["dt"] = self.der["dt"]
+            h.attrs["status"] = "running"
+            h.attrs["drag_dimensionless_rho"] = "grain density rho_g: F / (rho_g g L^2 D); *_bulk use the bulk density phi rho_g"
+            g = h.create_group("timeseries")
+            for k, u in TIMESERIES_UNITS.items():
+                g.attrs[f"unit_{k}"] = u
+            h.create_group("snapshots")
+        del h5py
+
+    def _flush(self, status=None):
+        with self._h5() as h:
+            g = h["timeseries"]
+            for k in TIMESERIES:
+                if k in g:
+                    del g[k]
+                g.create_dataset(k, data=np.asarray(self.rows[k], dtype=np.float64 if k not in ("step", "stage", "contacts", "contacts_particle", "contacts_wall", "contacts_mesh") else np.int64))
+            for k, v in self.meta["summary"].items():
+                h.attrs[k] = v
+            h.attrs["stage"] = self.meta["stage"]
+            if status is not None:
+                h.attrs["status"] = status
+
+    def _snapshot(self, contacts):
+        sim = self.sim
+        k = self.meta["snapshot_index"]
+        x, v, w = sim.positions(), sim.velocities(), sim.angular_velocities()
+        with self._h5() as h:
+            g = h["snapshots"].create_group(str(k))
+            g.attrs["time"] = sim.time
+            g.attrs["step"] = sim.step_count
+            g.attrs["turns"] = float(sim.state.mesh_angle.numpy()[0]) / (2 * math.pi) if self.with_mesh else 0.0
+            g.attrs["mesh_angle"] = float(sim.state.mesh_angle.numpy()[0]) if self.with_mesh else 0.0
+            g.create_dataset("positions", data=x)
+            g.create_dataset("velocities", data=v.astype(np.float32))
+            g.create_dataset("angular_velocities", data=w.astype(np.float32))
+            g.create_dataset("radius", data=sim.model.particle_radius_host.astype(np.float32))
+            if self.with_mesh:
+                g.create_dataset("stirrer_vertices", data=sim.mesh_vertices(0))
+                g.create_dataset("stirrer_triangles", data=self.stirrer.triangles)
+            c = g.create_group("contacts")
+            c.attrs["kind"] = "0 particle-particle (id_j particle id), 1 wall (id_j 0 floor, 1 side wall), 2 stirrer"
+            c.attrs["force"] = "force on id_i from id_j [N]"
+            c.attrs["branch"] = "from the partner's centre (particle) or the contact point (wall, stirrer) to the centre of id_i [m]"
+            for key in ("kind", "id_i", "id_j", "force", "branch"):
+                c.create_dataset(key, data=contacts[key])
+        if self.r["output"]["vtk"]:
+            from .vtk import write_mesh_vtp, write_particles_vtp  # noqa: PLC0415
+
+            folder = os.path.splitext(self.output)[0] + "_vtk"
+            os.makedirs(folder, exist_ok=True)
+            write_particles_vtp(os.path.join(folder, f"particles_{k:05d}.vtp"), x, sim.model.particle_radius_host, velocity=v, angular_velocity=w,
+                                ids=np.arange(len(x)))
+            if self.with_mesh:
+                write_mesh_vtp(os.path.join(folder, f"stirrer_{k:05d}.vtp"), sim.mesh_vertices(0), self.stirrer.triangles)
+        self.meta["snapshot_index"] = k + 1
+
+    # ------------------------------------------------------------------ checkpoints
+    def _checkpoint(self):
+        sim = self.sim
+        order = np.argsort(sim.model.particle_id.numpy())
+        meta = dict(self.meta, rng=self.rng.bit_generator.state, with_mesh=self.with_mesh, domain=self.domain,
+                    n_beads=sim.model.particle_count, scenario=self.scn.to_text())
+        arrays = {"x_by_id": sim.state.particle_x.numpy()[order]}
+        arrays.update({"exact/" + k: v for k, v in sim.exact_state().items()})
+        arrays.update({"ts/" + k: np.asarray(v) for k, v in self.rows.items()})
+        tmp = self.ckpt + ".tmp"
+        with open(tmp, "wb") as fh:
+            np.savez(fh, meta=np.array(json.dumps(meta, default=_json_default)), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.ckpt)
+        self._flush()
+        self._last_ckpt_wall = time.monotonic()
+        self._last_ckpt_step = sim.step_count
+
+    def _maybe_checkpoint(self):
+        out = self.r["output"]
+        due = time.monotonic() - self._last_ckpt_wall >= out["checkpoint_every_seconds"]
+        if out["checkpoint_every_steps"]:
+            due |= self.sim.step_count - self._last_ckpt_step >= out["checkpoint_every_steps"]
+        if due:
+            self._checkpoint()
+
+    def _resume(self):
+        if not os.path.exists(self.ckpt):
+            raise ConfigError([f"--resume: no checkpoint {self.ckpt!r} next to the output; start without --resume"])
+        with np.load(self.ckpt, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta["scenario"] != self.scn.to_text():
+                raise ConfigError([f"--resume: the scenario differs from the one in {self.ckpt!r}; resume with the same file or start anew"])
+            self.sim = self._make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]))
+            self.sim.restore_exact_state({k[6:]: z[k] for k in z.files if k.startswith("exact/")})
+            self.rows = {k: z["ts/" + k].tolist() for k in TIMESERIES}
+        self.rng.bit_generator.state = meta["rng"]
+        self.meta = {k: meta[k] for k in ("stage", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
+        try:
+            with self._h5() as h:
+                for name in list(h["snapshots"].keys()):
+                    if int(name) >= self.meta["snapshot_index"]:
+                        del h["snapshots"][name]
+        except OSError:
+            self.log.info(f"output {self.output!r} was unreadable: rewritten from the checkpoint (its snapshots are lost)")
+            self._write_header()
+        self._flush()
+        self._last_ckpt_step = self.sim.step_count
+        self.log.info(f"resumed from {self.ckpt} at step {self.sim.step_count} (stage {self.meta['stage']}, t = {self.sim.time:.4g} s)")
+
+    # ------------------------------------------------------------------ stages
+    def _advance(self, steps, stage_index):
+        """Run `steps` steps in time-series chunks: a row per chunk, checkpoints when due."""
+        done = 0
+        while done < steps:
+            k = min(self.every, steps - done)
+            self.sim.run(k)
+            done += k
+            if self.sim.step_count % self.every == 0:
+                self._row(stage_index)
+            self._maybe_checkpoint()
+
+    def _settle_until(self, stage_index, min_time, label):
+        """Run until the mean kinetic energy per bead < threshold (after min_time) or max_time."""
+        sim = self.sim
+        t0 = sim.time
+        thr = self.der["settle_ke_per_bead"]
+        n = sim.model.particle_count
+        chunk = max(self.every, int(round(0.01 / self.der["dt"] / self.every)) * self.every)
+        t_wall = time.perf_counter()
+        s0 = sim.step_count
+        while True:
+            self._advance(chunk, stage_index)
+            ke = sim.diagnostics()["kinetic_energy"] / n
+            el = sim.time - t0
+            rate = n * (sim.step_count - s0) / max(time.perf_counter() - t_wall, 1e-9)
+            self.log.progress(f"[{label}] t = {sim.time:.4f} s, KE/bead = {ke:.3e} J (target {thr:.1e}), {rate:.3e} particle-steps/s")
+            if el >= min_time and ke < thr:
+                return True
+            if el >= self.r["settle"]["max_time"]:
+                self.log.info(f"[{label}] not settled after settle.max_time = {self.r['settle']['max_time']} s (KE/bead {ke:.3e} J > {thr:.1e}); going on")
+                return False
+
+    def run(self, resume=False):
+        if resume:
+            self._resume()
+        else:
+            for p in (self.output, self.ckpt):
+                if os.path.exists(p):
+                    os.remove(p)
+            self._write_header()
+        n_total = self.der["bead_count"]
+        self.log.info(f"warpdem {self.r['name']}: {n_total} beads, d = {self.d:g} m, E = {self.r['beads']['E']:g} Pa, dt = {self.der['dt']:.4g} s "
+                      f"({self.der['dt'] / self.der['rayleigh_time']:.3f} T_R) on {self.device} ({self.device.name})")
+        try:
+            while self.meta["stage"] != "done":
+                stage = self.meta["stage"]
+                getattr(self, "_stage_" + stage)()
+                self.meta["stage"] = STAGES[STAGES.index(stage) + 1]
+                self._checkpoint()
+        except SimulationError as exc:
+            if self.sim is not None:
+                self._flush(status=f"failed: {exc}")
+            self.log.info(f"error: {exc}\nthe last checkpoint ({self.ckpt}) is kept; output so far in {self.output}")
+            raise
+        self._flush(status="complete")
+        return dict(self.meta["summary"])
+
+    def _stage_pour_below(self):
+        n1 = self.der["beads_below_cylinder"]
+        x = self._lattice(n1, self.radius + self.r["fill"]["jitter"] * self.d + 0.01 * self.d)
+        self.sim = self._make_sim(x, False, self._domain(float(x[:, 2].max())))
+        fall = math.sqrt(2 * float(x[:, 2].max()) / 9.81)
+        self.log.info(f"[1 pour_below] {len(x)} beads from a {float(x[:, 2].max()):.4g} m high lattice")
+        self._settle_until(0, 1.2 * fall, "1 pour_below")
+
+    def _stage_place_cylinder(self):
+        st = self.sim.get_state()
+        x = st["particle_x"]
+        if self.r["stirrer"]["stl"]:
+            dist = _points_triangles_distance(x, self.stirrer.vertices[self.stirrer.triangles])
+        else:
+            s = self.r["stirrer"]
+            za = self.der["axis_height"]
+            a, b = np.array([-s["length"] / 2, 0, za]), np.array([s["length"] / 2, 0, za])
+            dist = _segment_points_distance(x, a, b) - 0.5 * s["diameter"]
+        keep = np.nonzero(dist > self.radius + 0.01 * self.d)[0]
+        removed = len(x) - len(keep)
+        self.sim = self._make_sim(x[keep], True, self.domain)
+        self.sim.load_state(subset_state(st, keep))
+        self.meta["summary"]["beads_removed_at_placement"] = removed
+        self.log.info(f"[2 place_cylinder] stirrer placed (832 triangles by default); {removed} beads in its way removed")
+
+    def _stage_pour_above(self):
+        st = self.sim.get_state()
+        x = st["particle_x"]
+        n_new = self.der["bead_count"] - len(x)
+        top = float(x[:, 2].max())
+        new = self._lattice(n_new, top + self.r["fill"]["lattice_spacing"] * self.d)
+        allx = np.vstack([x, new])
+        self.sim = self._make_sim(allx, True, self._domain(float(allx[:, 2].max())))
+        self.sim.load_state(st)
+        fall = math.sqrt(2 * (float(new[:, 2].max()) - top + self.d) / 9.81) if len(new) else 0.0
+        self.log.info(f"[3 pour_above] {len(new)} beads from up to {float(allx[:, 2].max()):.4g} m")
+        self._advance(int(round(1.2 * fall / self.der["dt"] / self.every)) * self.every, 2)
+
+    def _stage_settle(self):
+        settled = self._settle_until(3, 0.0, "4 settle")
+        x = self.sim.positions()
+        zs = self.free_surface(x)
+        phi = self.packing_fraction(x, zs)
+        summ = self.meta["summary"]
+        summ.update({"bead_count": int(len(x)), "settled": bool(settled), "free_surface_height": zs, "packing_fraction": phi,
+                     "depth": zs - self.der["axis_height"], "depth_over_L": (zs - self.der["axis_height"]) / self.r["stirrer"]["length"],
+                     "depth_requested": self.r["stirrer"]["depth"]})
+        self.log.info(f"[4 settle] free surface at {zs:.4g} m, packing fraction {phi:.3f}, axis depth h = {zs - self.der['axis_height']:.4g} m "
+                      f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
+
+    def _stage_rotate(self):
+        sim = self.sim
+        omega = self.der["omega"]
+        turns = self.r["stirrer"]["turns"]
+        if self.meta["t_rot0"] is None:
+            sim.set_mesh_motion(0, omega=omega)
+            self.meta["t_rot0"] = sim.time
+            self.meta["next_snapshot_turn"] = 0.0
+        total_steps = int(round(turns / self.r["stirrer"]["rate"] / self.der["dt"] / self.every)) * self.every
+        start_step = int(round((sim.time - self.meta["t_rot0"]) / self.der["dt"]))
+        snap = self.r["output"]["snapshot_every_turns"]
+        n = sim.model.particle_count
+        t_wall = time.perf_counter()
+        s0 = sim.step_count
+        step_in_stage = start_step
+        while step_in_stage < total_steps:
+            k = min(self.every, total_steps - step_in_stage)
+            cur_turns = float(sim.state.mesh_angle.numpy()[0]) / (2 * math.pi)
+            if snap > 0 and cur_turns + 1e-9 >= self.meta["next_snapshot_turn"]:
+                self._snapshot(sim.record_step())
+                self.meta["next_snapshot_turn"] += snap
+                k -= 1
+            if k > 0:
+                sim.run(k)
+            step_in_stage = int(round((sim.time - self.meta["t_rot0"]) / self.der["dt"]))
+            if sim.step_count % self.every == 0:
+                row = self._row(4)
+                el = time.perf_counter() - t_wall
+                rate = n * (sim.step_count - s0) / max(el, 1e-9)
+                eta = (total_steps - step_in_stage) * n / max(rate, 1e-9)
+                self.log.progress(f"[5 rotate] {row['turns']:.3f}/{turns:g} turns, t = {sim.time:.4f} s, drag {row['drag_force']:.4g} N, "
+                                  f"{rate:.3e} particle-steps/s, ETA {eta:.0f} s")
+            self._maybe_checkpoint()
+        if snap > 0:
+            self._snapshot(sim.record_step())
+        self._summarise()
+
+    def _summarise(self):
+        t = np.asarray(self.rows["turns"])
+        drag = np.asarray(self.rows["drag_force"])
+        stage = np.asarray(self.rows["stage"])
+        rot = stage == 4
+        t, drag = t[rot], drag[rot]
+        turns = self.r["stirrer"]["turns"]
+        first = (t > 0) & (t <= 0.5)
+        stat = t > turns - self.der["stationary_turns"]
+        summ = self.meta["summary"]
+        scale = self.der["drag_scale_grain"]
+        phi = summ.get("packing_fraction", float("nan"))
+        for name, sel in (("drag_first_half_turn", first), ("drag_stationary", stat)):
+            val = float(drag[sel].mean()) if sel.any() else float("nan")
+            summ[name] = val
+            summ[name + "_dimensionless"] = val / scale
+            summ[name + "_dimensionless_bulk"] = val / (scale * phi)
+            # spread over whole turns (or half turns for the first one): the uncertainty of the mean
+            per = [drag[sel & (np.floor(t) == k)].mean() for k in np.unique(np.floor(t[sel]))] if sel.any() else []
+            summ[name + "_spread"] = float(np.std(per) / math.sqrt(len(per))) if len(per) > 1 else float("nan")
+        self.log.info(f"[5 rotate] drag first half turn {summ['drag_first_half_turn']:.4g} N ({summ['drag_first_half_turn_dimensionless']:.3g} rho_g g L^2 D), "
+                      f"stationary {summ['drag_stationary']:.4g} N ({summ['drag_stationary_dimensionless']:.3g})")
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def run_scenario(scenario: Scenario, output: str, device=None, resume=False, log=None) -> dict:
+    """Run a scenario to the end, writing `output` (HDF5). Returns the summary numbers."""
+    return Runner(scenario, output, device=device, log=log).run(resume=resume)
+
+
+def info(path: str) -> str:
+    """A human summary of an output file: scenario, progress, summary numbers."""
+    import h5py  # noqa: PLC0415
+
+    try:
+        h = h5py.File(path, "r")
+    except OSError as exc:
+        raise ConfigError([f"{path!r}: not a readable warpdem HDF5 file ({exc})"]) from None
+    with h:
+        if "scenario" not in h.attrs:
+            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+        scn = json.loads(h.attrs["scenario"])
+        ts = h["timeseries"]
+        lines = [f"{path}: {scn.get('name')}  status: {h.attrs.get('status')}  stage: {h.attrs.get('stage')}",
+                 f"  warpdem {h.attrs.get('warpdem_version')}, warp {h.attrs.get('warp_version')}, device {h.attrs.get('device')}, dt = {h.attrs.get('dt'):.4g} s"]
+        if "time" in ts and len(ts["time"]):
+            lines.append(f"  {len(ts['time'])} time-series rows, t = {ts['time'][-1]:.4g} s, turns = {ts['turns'][-1]:.3f} of {scn['stirrer']['turns']:g}")
+        lines.append(f"  snapshots: {len(h['snapshots'])}")
+        for k in ("bead_count", "packing_fraction", "free_surface_height", "depth", "depth_over_L", "beads_removed_at_placement",
+                  "drag_first_half_turn", "drag_first_half_turn_dimensionless", "drag_stationary", "drag_stationary_dimensionless", "settled"):
+            if k in h.attrs:
+                v = h.attrs[k]
+                lines.append(f"  {k} = {v:.5g}" if isinstance(v, (float, np.floating)) else f"  {k} = {v}")
+        return "\n".join(lines)
