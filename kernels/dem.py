@@ -30,7 +30,9 @@ ERR_NAN = wp.constant(5)
 ERR_LOST = wp.constant(6)
 ERR_OVERLAP = wp.constant(7)
 ERR_RECORD_OVERFLOW = wp.constant(8)
-NUM_FLAGS = 9
+ERR_WALL_OVERLAP = wp.constant(9)
+ERR_MESH_OVERLAP = wp.constant(10)
+NUM_FLAGS = 11
 
 CONTACT_PARTICLE = wp.constant(0)
 CONTACT_WALL = wp.constant(1)
@@ -649,7 +651,7 @@ def particle_forces(
         delta = float(wp.float64(ri) - gap)  # in float64: the gap is ~r, the overlap ~1e-5 r
         if delta > 0.0 and im > 0.0:
             if delta > max_overlap_fraction * 2.0 * ri:
-                flags[ERR_OVERLAP] = 1
+                flags[ERR_WALL_OVERLAP] = 1
             k = material[i] * nm + wall_material[wl]
             force, tq, spring = wall_contact(
                 delta, n, vi, wi, wp.vec3(0.0), ri, mi, pairs.y_eff[k], pairs.g_eff[k], pairs.beta[k], pairs.mu[k], wall_spring[wl, i], h
@@ -841,7 +843,7 @@ def mesh_forces(
         dist = wp.length(dvec)
         delta = float(ri64 - dist)
         if delta > max_overlap_fraction * 2.0 * ri:
-            flags[ERR_OVERLAP] = 1
+            flags[ERR_MESH_OVERLAP] = 1
         n = wp.vec3(0.0)
         if dist > wp.float64(0.0):
             n = wp.vec3(dvec / dist)

@@ -129,7 +129,8 @@ class Runner:
         self.block = block
         self.rng = np.random.default_rng(self.r["seed"])
         self.rows = {k: [] for k in TIMESERIES}
-        self.meta = {"stage": "pour_below", "snapshot_index": 0, "summary": {}, "t_rot0": None, "next_snapshot_turn": None}
+        self.meta = {"stage": "pour_below", "entered": False, "stage_t0": 0.0, "stage_step0": 0, "snapshot_index": 0, "summary": {},
+                     "t_rot0": None, "next_snapshot_turn": None}
         self.sim: Simulation | None = None
         self.with_mesh = False
         self.domain = None
@@ -219,7 +220,13 @@ class Runner:
         sel = (np.hypot(x[:, 0], x[:, 1]) < 0.8 * R) & (x[:, 2] > lo) & (x[:, 2] < hi) & (np.abs(x[:, 2] - za) >= band)
         height = (hi - lo) - max(0.0, min(hi, za + band) - max(lo, za - band))
         vol = math.pi * (0.8 * R) ** 2 * height
-        return float(np.sum(sel) * math.pi * self.d**3 / 6 / vol) if vol > 0 else float("nan")
+        return float(np.sum(sel) * math.pi * self.d**3 / 6 / vol) if height > 4 * self.d else float("nan")
+
+    def global_packing_fraction(self, n, z_surface):
+        """Bead volume over the container volume below the free surface minus the stirrer's."""
+        st = self.r["stirrer"]
+        vol = math.pi * self.der["container_radius"] ** 2 * z_surface - math.pi * (0.5 * st["diameter"]) ** 2 * st["length"]
+        return n * math.pi * self.d**3 / 6 / vol
 
     # ------------------------------------------------------------------ time series and output
     def _row(self, stage_index):
@@ -354,7 +361,7 @@ class Runner:
             self.sim.restore_exact_state({k[6:]: z[k] for k in z.files if k.startswith("exact/")})
             self.rows = {k: z["ts/" + k].tolist() for k in TIMESERIES}
         self.rng.bit_generator.state = meta["rng"]
-        self.meta = {k: meta[k] for k in ("stage", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
+        self.meta = {k: meta[k] for k in ("stage", "entered", "stage_t0", "stage_step0", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
         try:
             with self._h5() as h:
                 for name in list(h["snapshots"].keys()):
@@ -379,20 +386,29 @@ class Runner:
                 self._row(stage_index)
             self._maybe_checkpoint()
 
+    def _enter(self):
+        """Mark the current stage as set up (its insertion done) and checkpoint, so that a
+        resume continues the stage's loop instead of setting it up again."""
+        self.meta.update(entered=True, stage_t0=self.sim.time, stage_step0=self.sim.step_count)
+        self._checkpoint()
+
     def _settle_until(self, stage_index, min_time, label):
-        """Run until the mean kinetic energy per bead < threshold (after min_time) or max_time."""
+        """Run until the mean kinetic energy per bead < threshold (after min_time) or max_time,
+        checked every ~0.01 s counted from the stage start (so a resumed run checks at the
+        same steps)."""
         sim = self.sim
-        t0 = sim.time
+        t0, s0 = self.meta["stage_t0"], self.meta["stage_step0"]
         thr = self.der["settle_ke_per_bead"]
         n = sim.model.particle_count
         chunk = max(self.every, int(round(0.01 / self.der["dt"] / self.every)) * self.every)
         t_wall = time.perf_counter()
-        s0 = sim.step_count
+        s_wall = sim.step_count
         while True:
-            self._advance(chunk, stage_index)
+            done = sim.step_count - s0
+            self._advance((done // chunk + 1) * chunk - done, stage_index)
             ke = sim.diagnostics()["kinetic_energy"] / n
             el = sim.time - t0
-            rate = n * (sim.step_count - s0) / max(time.perf_counter() - t_wall, 1e-9)
+            rate = n * (sim.step_count - s_wall) / max(time.perf_counter() - t_wall, 1e-9)
             self.log.progress(f"[{label}] t = {sim.time:.4f} s, KE/bead = {ke:.3e} J (target {thr:.1e}), {rate:.3e} particle-steps/s")
             if el >= min_time and ke < thr:
                 return True
@@ -415,22 +431,25 @@ class Runner:
             while self.meta["stage"] != "done":
                 stage = self.meta["stage"]
                 getattr(self, "_stage_" + stage)()
-                self.meta["stage"] = STAGES[STAGES.index(stage) + 1]
+                self.meta.update(stage=STAGES[STAGES.index(stage) + 1], entered=False)
                 self._checkpoint()
         except SimulationError as exc:
             if self.sim is not None:
                 self._flush(status=f"failed: {exc}")
-            self.log.info(f"error: {exc}\nthe last checkpoint ({self.ckpt}) is kept; output so far in {self.output}")
+            self.log.info(f"stopped: the last checkpoint ({self.ckpt}) is kept; output so far in {self.output}")
             raise
         self._flush(status="complete")
         return dict(self.meta["summary"])
 
     def _stage_pour_below(self):
-        n1 = self.der["beads_below_cylinder"]
-        x = self._lattice(n1, self.radius + self.r["fill"]["jitter"] * self.d + 0.01 * self.d)
-        self.sim = self._make_sim(x, False, self._domain(float(x[:, 2].max())))
-        fall = math.sqrt(2 * float(x[:, 2].max()) / 9.81)
-        self.log.info(f"[1 pour_below] {len(x)} beads from a {float(x[:, 2].max()):.4g} m high lattice")
+        if not self.meta["entered"]:
+            n1 = self.der["beads_below_cylinder"]
+            x = self._lattice(n1, self.radius + self.r["fill"]["jitter"] * self.d + 0.01 * self.d)
+            self.sim = self._make_sim(x, False, self._domain(float(x[:, 2].max())))
+            self.meta["summary"]["pour_below_top"] = float(x[:, 2].max())
+            self.log.info(f"[1 pour_below] {len(x)} beads from a {float(x[:, 2].max()):.4g} m high lattice")
+            self._enter()
+        fall = math.sqrt(2 * self.meta["summary"]["pour_below_top"] / 9.81)
         self._settle_until(0, 1.2 * fall, "1 pour_below")
 
     def _stage_place_cylinder(self):
@@ -448,31 +467,39 @@ class Runner:
         self.sim = self._make_sim(x[keep], True, self.domain)
         self.sim.load_state(subset_state(st, keep))
         self.meta["summary"]["beads_removed_at_placement"] = removed
-        self.log.info(f"[2 place_cylinder] stirrer placed (832 triangles by default); {removed} beads in its way removed")
+        self.log.info(f"[2 place_cylinder] stirrer placed ({len(self.stirrer.triangles)} triangles); {removed} beads in its way removed")
 
     def _stage_pour_above(self):
-        st = self.sim.get_state()
-        x = st["particle_x"]
-        n_new = self.der["bead_count"] - len(x)
-        top = float(x[:, 2].max())
-        new = self._lattice(n_new, top + self.r["fill"]["lattice_spacing"] * self.d)
-        allx = np.vstack([x, new])
-        self.sim = self._make_sim(allx, True, self._domain(float(allx[:, 2].max())))
-        self.sim.load_state(st)
-        fall = math.sqrt(2 * (float(new[:, 2].max()) - top + self.d) / 9.81) if len(new) else 0.0
-        self.log.info(f"[3 pour_above] {len(new)} beads from up to {float(allx[:, 2].max()):.4g} m")
-        self._advance(int(round(1.2 * fall / self.der["dt"] / self.every)) * self.every, 2)
+        if not self.meta["entered"]:
+            st = self.sim.get_state()
+            x = st["particle_x"]
+            n_new = self.der["bead_count"] - len(x)
+            top = float(x[:, 2].max())
+            new = self._lattice(n_new, top + self.r["fill"]["lattice_spacing"] * self.d)
+            allx = np.vstack([x, new])
+            self.sim = self._make_sim(allx, True, self._domain(float(allx[:, 2].max())))
+            self.sim.load_state(st)
+            fall = math.sqrt(2 * (float(new[:, 2].max()) - top + self.d) / 9.81) if len(new) else 0.0
+            self.meta["summary"]["pour_above_steps"] = int(round(1.2 * fall / self.der["dt"] / self.every)) * self.every
+            self.log.info(f"[3 pour_above] {len(new)} beads from up to {float(allx[:, 2].max()):.4g} m")
+            self._enter()
+        done = self.sim.step_count - self.meta["stage_step0"]
+        self._advance(self.meta["summary"]["pour_above_steps"] - done, 2)
 
     def _stage_settle(self):
+        if not self.meta["entered"]:
+            self._enter()
         settled = self._settle_until(3, 0.0, "4 settle")
         x = self.sim.positions()
         zs = self.free_surface(x)
         phi = self.packing_fraction(x, zs)
+        phi_global = self.global_packing_fraction(len(x), zs)
         summ = self.meta["summary"]
         summ.update({"bead_count": int(len(x)), "settled": bool(settled), "free_surface_height": zs, "packing_fraction": phi,
+                     "packing_fraction_global": phi_global,
                      "depth": zs - self.der["axis_height"], "depth_over_L": (zs - self.der["axis_height"]) / self.r["stirrer"]["length"],
                      "depth_requested": self.r["stirrer"]["depth"]})
-        self.log.info(f"[4 settle] free surface at {zs:.4g} m, packing fraction {phi:.3f}, axis depth h = {zs - self.der['axis_height']:.4g} m "
+        self.log.info(f"[4 settle] free surface at {zs:.4g} m, packing fraction {phi:.3f} (bulk), {phi_global:.3f} (global), axis depth h = {zs - self.der['axis_height']:.4g} m "
                       f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
 
     def _stage_rotate(self):
@@ -524,6 +551,8 @@ class Runner:
         summ = self.meta["summary"]
         scale = self.der["drag_scale_grain"]
         phi = summ.get("packing_fraction", float("nan"))
+        if not math.isfinite(phi):
+            phi = summ.get("packing_fraction_global", float("nan"))
         for name, sel in (("drag_first_half_turn", first), ("drag_stationary", stat)):
             val = float(drag[sel].mean()) if sel.any() else float("nan")
             summ[name] = val

@@ -32,7 +32,9 @@ ERROR_TEXT = {
     4: "a particle touches more mesh features than max_mesh_contacts = {max_mesh_contacts} (mesh contact history capacity): raise SimulationConfig.max_mesh_contacts",
     5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
     6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
-    7: "an overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large, a bead tunnelled, or beads were inserted overlapping",
+    7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load, or beads inserted overlapping",
+    9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall",
+    10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it",
     8: "a recorded step found more contacts than max_recorded_contacts = {max_recorded_contacts}: raise SimulationConfig.max_recorded_contacts",
 }
 
@@ -550,7 +552,7 @@ class Simulation:
         if missing:
             raise ConfigError([f"exact state lacks {missing[:5]}: it was written by another model or version"])
         for k, a in arrays.items():
-            if d[k].shape != a.shape:
+            if tuple(d[k].shape[: a.ndim]) != tuple(a.shape):
                 raise ConfigError([f"exact state: {k} has shape {d[k].shape}, the simulation {a.shape} (another model?)"])
             a.assign(d[k])
         self._dt_host = float(d["sim.dt_host"])

@@ -1,0 +1,179 @@
+"""The stirring experiment end to end on the CPU (scenarios/small/tiny.yaml, ~1,700 beads):
+output layout, pouring without overlaps, torque balance, bitwise kill-and-resume."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from warpdem.runner import TIMESERIES, Runner
+from warpdem.scenario import Scenario
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")
+CKPT_STEPS = 4000
+
+
+def _tiny(tmp_path, **output):
+    import yaml
+
+    with open(TINY) as fh:
+        data = yaml.safe_load(fh)
+    data["output"].update(output)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("tiny")
+    path = _tiny(tmp, checkpoint_every_steps=CKPT_STEPS, vtk=True)
+    out = str(tmp / "run.h5")
+    t = time.perf_counter()
+    summary = Scenario.from_yaml(str(path)).run(out, device="cpu")
+    return {"yaml": path, "out": out, "summary": summary, "seconds": time.perf_counter() - t, "tmp": tmp}
+
+
+def test_output_layout(tiny_run):
+    with h5py.File(tiny_run["out"]) as h:
+        assert h.attrs["status"] == "complete"
+        scn = json.loads(h.attrs["scenario"])
+        assert scn["derived"]["dt"] == pytest.approx(h.attrs["dt"])
+        for k in ("bead_count", "packing_fraction_global", "free_surface_height", "depth_over_L", "drag_first_half_turn",
+                  "drag_stationary", "drag_first_half_turn_dimensionless", "drag_stationary_dimensionless"):
+            assert k in h.attrs, k
+        n = int(h.attrs["bead_count"])
+        ts = h["timeseries"]
+        rows = len(ts["time"])
+        for k in TIMESERIES:
+            assert len(ts[k]) == rows
+        rot = ts["stage"][:] == 4
+        assert ts["turns"][:][rot][-1] == pytest.approx(1.5, abs=0.01)
+        # drag_force = 4 torque_z / L (definition, exact in float64)
+        np.testing.assert_allclose(ts["drag_force"][:], 4 * ts["torque_z"][:] / 0.016, rtol=1e-12)
+        snaps = h["snapshots"]
+        assert len(snaps) == 4  # turns 0, 0.5, 1.0 and the end
+        s = snaps["1"]
+        assert s.attrs["turns"] == pytest.approx(0.5, abs=0.01)
+        assert s["positions"].shape == (n, 3) and s["positions"].dtype == np.float64
+        c = s["contacts"]
+        kinds = np.bincount(c["kind"][:], minlength=3)
+        assert kinds[0] > n and kinds[1] > 0 and kinds[2] > 0  # bead-bead, wall and stirrer contacts
+        # the branch vector of a bead-bead contact is x_i - x_j, of length < d
+        pp = c["kind"][:] == 0
+        x = s["positions"][:]
+        np.testing.assert_allclose(c["branch"][:][pp], x[c["id_i"][:][pp]] - x[c["id_j"][:][pp]], atol=1e-6)
+    vtk = os.path.splitext(tiny_run["out"])[0] + "_vtk"
+    assert sorted(os.listdir(vtk))[:2] == ["particles_00000.vtp", "particles_00001.vtp"]
+
+
+def test_pouring_lattice_has_no_overlaps(tiny_run):
+    # Inserted beads never overlap: the lattice spacing minus twice the jitter exceeds d.
+    scn = Scenario.from_yaml(str(tiny_run["yaml"]))
+    r = Runner(scn, str(tiny_run["tmp"] / "unused.h5"), device="cpu")
+    r.with_mesh = True  # the second pour avoids the stirrer
+    x = r._lattice(1500, 0.0015)
+    d = scn.resolved["beads"]["d"]
+    diff = x[:, None, :] - x[None, :, :]
+    dist = np.sqrt((diff**2).sum(-1)) + np.eye(len(x)) * 1e9
+    assert dist.min() > 1.0 * d
+    st = scn.resolved["stirrer"]
+    a = np.array([-st["length"] / 2, 0, scn.resolved["derived"]["axis_height"]])
+    seg = np.clip((x[:, 0] - a[0]) / st["length"], 0, 1)
+    to_axis = np.linalg.norm(x - (a + seg[:, None] * np.array([st["length"], 0, 0])), axis=1)
+    assert to_axis.min() > 0.5 * st["diameter"] + 0.5 * d  # clear of the stirrer
+    assert np.hypot(x[:, 0], x[:, 1]).max() < scn.resolved["derived"]["container_radius"] - 0.5 * d
+
+
+def test_torque_balance(tiny_run):
+    # Angular momentum of the beads about the axis: dL_z/dt = (torque of the stirrer on the
+    # beads) - (torque of the beads on the container). Averaged over the rotation (rows are
+    # single-step samples, ~300 of them): balance to 2 % of the stirrer torque.
+    with h5py.File(tiny_run["out"]) as h:
+        ts = h["timeseries"]
+        rot = ts["stage"][:] == 4
+        tq = ts["torque_z"][:][rot]
+        tw = ts["wall_torque_z"][:][rot]
+        L = ts["angular_momentum_z"][:][rot]
+        t = ts["time"][:][rot]
+    dldt = (L[-1] - L[0]) / (t[-1] - t[0])
+    assert tq.mean() > 0
+    assert abs(tq.mean() - tw.mean() - dldt) < 0.02 * tq.mean()
+
+
+def test_weight_carried_before_rotation(tiny_run):
+    # settled bed: floor + side wall carry the weight of the beads (0.5 %); the stirrer, at
+    # rest, carries the rest (its force_z is the load on it).
+    with h5py.File(tiny_run["out"]) as h:
+        ts = h["timeseries"]
+        settle = np.nonzero(ts["stage"][:] == 3)[0][-1]
+        n = int(h.attrs["bead_count"])
+        load = ts["floor_load"][settle] + ts["wall_load"][settle] - ts["force_z"][settle]
+    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * 9.81
+    assert load == pytest.approx(weight, rel=5e-3)
+
+
+def test_kill_and_resume_is_bitwise(tiny_run, tmp_path):
+    # A subprocess is killed (SIGKILL) after its second checkpoint, resumed with --resume, and
+    # its time series and drag summary equal the uninterrupted run bitwise (CPU kernels are serial).
+    path = _tiny(tmp_path, checkpoint_every_steps=CKPT_STEPS, vtk=True)
+    out = str(tmp_path / "killed.h5")
+    cmd = [sys.executable, "-m", "warpdem", "run", str(path), "-o", out, "--device", "cpu"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    ckpt = out + ".ckpt"
+    seen = 0
+    last = None
+    deadline = time.time() + 600
+    while time.time() < deadline and p.poll() is None:
+        if os.path.exists(ckpt):
+            m = os.path.getmtime(ckpt)
+            if m != last:
+                seen += 1
+                last = m
+            if seen >= 4:
+                break
+        time.sleep(0.05)
+    assert p.poll() is None, "the run ended before it could be killed"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    with np.load(ckpt) as z:
+        stage = json.loads(str(z["meta"]))["stage"]
+    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, env=env, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "resumed from" in r.stderr
+    with h5py.File(tiny_run["out"]) as a, h5py.File(out) as b:
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)
+        for k in ("drag_first_half_turn", "drag_stationary", "packing_fraction_global", "free_surface_height"):
+            assert b.attrs[k] == a.attrs[k]
+        assert sorted(b["snapshots"].keys()) == sorted(a["snapshots"].keys())
+        np.testing.assert_array_equal(b["snapshots/3/positions"][:], a["snapshots/3/positions"][:])
+    assert stage in ("pour_below", "place_cylinder", "pour_above", "settle", "rotate")
+
+
+def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
+    import shutil
+
+    import yaml
+
+    data = yaml.safe_load(open(tiny_run["yaml"]))
+    data["stirrer"]["rate"] = 1.5
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(yaml.safe_dump(data))
+    out = tmp_path / "r.h5"
+    shutil.copy(tiny_run["out"], out)
+    shutil.copy(tiny_run["out"] + ".ckpt", str(out) + ".ckpt")
+    r = subprocess.run([sys.executable, "-m", "warpdem", "run", str(changed), "-o", str(out), "--resume", "--device", "cpu"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "the scenario differs" in r.stderr
+    i = subprocess.run([sys.executable, "-m", "warpdem", "info", tiny_run["out"]], capture_output=True, text=True, timeout=120)
+    assert i.returncode == 0 and "status: complete" in i.stdout and "drag_stationary" in i.stdout
