@@ -20,10 +20,11 @@ from .errors import ConfigError, SimulationError  # noqa: E402
 from .materials import Material, MaterialTable, hertz_coefficients, rayleigh_time  # noqa: E402
 from .mesh import TriMesh, capped_cylinder, cylinder_container, disc, load_mesh, rectangle  # noqa: E402
 from .model import Model, ModelBuilder  # noqa: E402
+from .scenario import Scenario  # noqa: E402
 from .simulation import Simulation, SimulationConfig, State  # noqa: E402
 
 __all__ = [
     "ConfigError", "SimulationError", "Material", "MaterialTable", "hertz_coefficients", "rayleigh_time",
     "TriMesh", "capped_cylinder", "cylinder_container", "disc", "load_mesh", "rectangle",
-    "Model", "ModelBuilder", "Simulation", "SimulationConfig", "State",
+    "Model", "ModelBuilder", "Scenario", "Simulation", "SimulationConfig", "State",
 ]

@@ -104,7 +104,7 @@ SCHEMA = {
         "max_neighbors": Key(int, 32, 1, 1024, doc="neighbour slots per bead"),
         "max_mesh_candidates": Key(int, 64, 1, 4096, doc="triangles remembered per bead near the stirrer"),
         "max_mesh_contacts": Key(int, 6, 1, 64, doc="stirrer contact history slots per bead"),
-        "max_overlap_fraction": Key(float, 0.05, 0.0, 0.5, lo_open=True, doc="stop when an overlap exceeds this fraction of d"),
+        "max_overlap_fraction": Key(float, 0.1, 0.0, 0.5, lo_open=True, doc="stop when an overlap exceeds this fraction of d"),
         "check_every": Key(int, 100, 1, 10**6, unit="steps", doc="steps per captured graph between host checks"),
     },
 }

@@ -66,7 +66,7 @@ class SimulationConfig:
     max_mesh_candidates: int = 64
     max_mesh_contacts: int = 6
     max_near_mesh_particles: int | None = None
-    max_overlap_fraction: float = 0.05
+    max_overlap_fraction: float = 0.1
     max_recorded_contacts: int | None = None
     domain: tuple | None = None
     damping: float = 0.0

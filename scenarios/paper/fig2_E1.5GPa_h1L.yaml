@@ -1,0 +1,16 @@
+# Guillard, Forterre & Pouliquen, PRE 91, 022201 (2015): Fig. 2 and 4, E = 1.5GPa, h/L = 1
+# d = 1.5 mm, rho_g = 2500, nu = 0.45, e = 0.6, mu = 0.5; container 50 d x 130 d;
+# stirrer L = 20 d = 30 mm, L/D = 6, 832 triangles; 0.5 turn/s for 20 turns (the paper
+# says both "0.5 rotation per second" and "12 s ... 20 rotations"; the rate is kept here).
+# The paper quotes ~350,000 beads, which would need a packing fraction of 0.72 in this
+# container; the bead count here follows from fill.packing_fraction = 0.63 (~305,000).
+name: fig2_E1.5GPa_h1L
+seed: 1
+beads: {d: 1.5e-3, density: 2500.0, E: 1.5e+09, nu: 0.45, e: 0.6, mu: 0.5}
+container: {diameter: 0.075, height: 0.195}
+stirrer: {length: 0.030, diameter: 0.005, facets: 32, segments: 12, depth: 0.03, rate: 0.5, turns: 20}
+time_step: {rayleigh_fraction: 0.15}
+fill: {packing_fraction: 0.63}
+settle: {max_time: 3.0}
+output: {timeseries_every: 1000, snapshot_every_turns: 0.5, checkpoint_every_seconds: 300}
+engine: {check_every: 500}
