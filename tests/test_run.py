@@ -177,3 +177,22 @@ def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
     assert r.returncode == 2 and "the scenario differs" in r.stderr
     i = subprocess.run([sys.executable, "-m", "warpdem", "info", tiny_run["out"]], capture_output=True, text=True, timeout=120)
     assert i.returncode == 0 and "status: complete" in i.stdout and "drag_stationary" in i.stdout
+
+
+def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
+    # an overlap limit far below the impact overlaps of pouring: the run must stop at once,
+    # say why and which setting, mark the output as failed and keep its checkpoint
+    import yaml
+
+    data = yaml.safe_load(open(TINY))
+    data["engine"] = {"max_overlap_fraction": 1e-4}
+    path = tmp_path / "unstable.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "u.h5"
+    r = subprocess.run([sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--device", "cpu"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1
+    assert "max_overlap_fraction = 0.0001" in r.stderr and "last checkpoint" in r.stderr
+    assert os.path.exists(str(out) + ".ckpt")
+    with h5py.File(out) as h:
+        assert h.attrs["status"].startswith("failed") and "max_overlap_fraction" in h.attrs["status"]
