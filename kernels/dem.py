@@ -412,6 +412,11 @@ def mesh_bounds(
 
 
 @wp.func
+def in_box(p: wp.vec3d, lo: wp.vec3d, hi: wp.vec3d):
+    return p[0] >= lo[0] and p[0] <= hi[0] and p[1] >= lo[1] and p[1] <= hi[1] and p[2] >= lo[2] and p[2] <= hi[2]
+
+
+@wp.func
 def point_triangle_distance_sq(p: wp.vec3d, tri: wp.vec3i, vertex_world: wp.array(dtype=wp.vec3d)):
     cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
     d = p - cp
@@ -443,9 +448,7 @@ def build_mesh_candidates(
     pad = wp.vec3d(reach, reach, reach)
     count = int(0)
     for m in range(mesh_lo.shape[0]):
-        lo = mesh_lo[m] - pad
-        hi = mesh_hi[m] + pad
-        if xi[0] >= lo[0] and xi[0] <= hi[0] and xi[1] >= lo[1] and xi[1] <= hi[1] and xi[2] >= lo[2] and xi[2] <= hi[2]:
+        if in_box(xi, mesh_lo[m] - pad, mesh_hi[m] + pad):
             for t in range(mesh_tri_start[m], mesh_tri_start[m + 1]):
                 if point_triangle_distance_sq(xi, tri_indices[t], vertex_world) < reach_sq:
                     count += 1
@@ -461,9 +464,7 @@ def build_mesh_candidates(
     near_particle[slot] = i
     written = int(0)
     for m in range(mesh_lo.shape[0]):
-        lo = mesh_lo[m] - pad
-        hi = mesh_hi[m] + pad
-        if xi[0] >= lo[0] and xi[0] <= hi[0] and xi[1] >= lo[1] and xi[1] <= hi[1] and xi[2] >= lo[2] and xi[2] <= hi[2]:
+        if in_box(xi, mesh_lo[m] - pad, mesh_hi[m] + pad):
             for t in range(mesh_tri_start[m], mesh_tri_start[m + 1]):
                 if point_triangle_distance_sq(xi, tri_indices[t], vertex_world) < reach_sq:
                     if written < capacity:

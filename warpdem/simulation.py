@@ -381,12 +381,17 @@ class Simulation:
         self._forces()
         self.dt.fill_(self._dt_host)
 
-    def _step(self):
+    def _step(self, force_launches=None):
+        """One velocity-Verlet step; `force_launches` replaces the force kernels (recorded step)."""
         self._launch("clock")
         self._launch("vertices")
         self._launch("begin")
         wp.capture_if(self.flags, on_true=self._rebuild)
-        self._forces()
+        if force_launches is None:
+            self._forces()
+        else:
+            for launch in force_launches:
+                launch.launch()
         self._launch("end")
 
     def _block(self, steps):
@@ -438,14 +443,7 @@ class Simulation:
                     self._rec_launches[name] = wp.launch(self._launch_kernels[name], dim=self._launch_dims[name], inputs=inputs,
                                                          device=self.device, record_cmd=True)
         self._rec_on.count.zero_()
-        self._launch("clock")
-        self._launch("vertices")
-        self._launch("begin")
-        wp.capture_if(self.flags, on_true=self._rebuild)
-        for name in ("pforces", "mforces"):
-            if name in self._rec_launches:
-                self._rec_launches[name].launch()
-        self._launch("end")
+        self._step(force_launches=list(self._rec_launches.values()))
         self._steps_done += 1
         self.check()
         k = min(int(self._rec_on.count.numpy()[0]), self._rec_on.kind.shape[0])
