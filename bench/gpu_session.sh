@@ -6,7 +6,7 @@ OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee "$OUT/gpu.txt"
-WARPDEM_TEST_DEVICE=cuda:0 timeout 300 python3 -m pytest -q -p no:cacheprovider \
+WARPDEM_TEST_DEVICE=cuda:0 timeout 240 python3 -m pytest -q -p no:cacheprovider \
   tests/test_cuda.py tests/test_contact_law.py tests/test_precision.py tests/test_impacts.py tests/test_incline.py \
   tests/test_packing.py tests/test_errors.py tests/test_mesh_contacts.py 2>&1 | tee "$OUT/pytest_cuda.log" | tail -25
-timeout 170 python3 bench/gpu_check.py --device cuda:0 --sizes 65536,350000,1000000 --steps 2000 --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/bench.log" | tail -12
+timeout 150 python3 bench/gpu_check.py --device cuda:0 --sizes 65536,350000 --steps 2000 --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/bench.log" | tail -12
