@@ -196,3 +196,30 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
     assert os.path.exists(str(out) + ".ckpt")
     with h5py.File(out) as h:
         assert h.attrs["status"].startswith("failed") and "max_overlap_fraction" in h.attrs["status"]
+
+
+def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp_path):
+    import shutil
+
+    out = tmp_path / "a.h5"
+    shutil.copy(tiny_run["out"], out)
+    r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "stationary", "--grid", "6x6x10"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "2:1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--window = '2:1'" in r.stderr
+    with h5py.File(out, "a") as h:
+        g = h["analysis/stationary_rotating"]
+        assert g["stress"].shape == (360, 3, 3) and g["pressure"].shape == (360,)
+        assert g.attrs["snapshots"] == 2  # turns 1.0 and 1.5 lie in the last stationary_turns = 0.75
+        P, valid = g["pressure"][:], g["valid"][:]
+        assert valid.any() and not valid.all()  # the stirrer and the walls mask some points
+        # coarse-grained pressure is the trace of a compressive stress: positive in the bed
+        assert np.all(P[valid] > -1.0)
+        np.testing.assert_allclose(np.trace(g["stress"][:], axis1=1, axis2=2) / 3, P, rtol=1e-12, atol=1e-12)
+        # the simulation groups are untouched
+        assert len(h["snapshots"]) == 4 and h.attrs["status"] == "complete"
+        del h["snapshots"]
+        h.create_group("snapshots")
+    r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "has no snapshots" in r.stderr

@@ -24,8 +24,15 @@ def main(argv=None) -> int:
     r.add_argument("--resume", action="store_true", help="continue from <output>.ckpt")
     i = sub.add_parser("info", help="summarise an output file")
     i.add_argument("file")
+    a = sub.add_parser("analyze", help="coarse-grained stress and volume fraction averaged over snapshots")
+    a.add_argument("file")
+    a.add_argument("--window", default="stationary", help="first-half-turn, stationary (default) or T0:T1 in turns")
+    a.add_argument("--frame", default="rotating", help="rotating (with the stirrer, default) or lab")
+    a.add_argument("--grid", default="10x10x40", help="grid points NXxNYxNZ over the container (default 10x10x40)")
+    a.add_argument("--radius", default="2d", help="averaging radius, metres or a multiple of d (default 2d)")
+    a.add_argument("--device", default="cpu", help="cpu or cuda:0")
     args = p.parse_args(argv)
-    if args.command in ("run", "info"):
+    if args.command in ("run", "info", "analyze"):
         import warp as wp  # noqa: PLC0415
 
         from .errors import ConfigError, SimulationError  # noqa: PLC0415
@@ -36,6 +43,11 @@ def main(argv=None) -> int:
                 from .runner import info  # noqa: PLC0415
 
                 print(info(args.file))
+                return 0
+            if args.command == "analyze":
+                from .analysis import analyze, parse_grid  # noqa: PLC0415
+
+                analyze(args.file, args.window, args.frame, parse_grid(args.grid), args.radius, device=args.device)
                 return 0
             from .scenario import Scenario  # noqa: PLC0415
 

@@ -1,0 +1,168 @@
+"""Time-averaged fields of a run: the analysis of Section IV of Guillard et al. (2015).
+
+    warpdem analyze run.h5 [--window first-half-turn|stationary|T0:T1] [--frame rotating|lab]
+                           [--grid 10x10x40] [--radius 2d]
+
+For each snapshot in the window (turns from the snapshot attributes), positions, forces and
+branch vectors are rotated into the frame of the stirrer (x' = Q^T x, f' = Q^T f, with Q the
+rotation by the stirrer angle about the vertical axis) or kept in the lab frame, coarse-grained
+on the grid (warpdem.coarse) and averaged. Written to `analysis/<window>_<frame>/` in the same
+file (never touching the simulation groups): stress [Pa], pressure [Pa], volume fraction,
+validity mask, principal stresses and directions, the pressure and volume-fraction profiles
+along the central vertical axis, z_drop (the pressure minimum above the stirrer), the pressure
+just above the stirrer, and the fraction of the weight of the beads above the stirrer axis that
+the container walls carry.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+
+from .coarse import Grid, coarse_grain, from_snapshot, principal_stresses, rotation_z
+from .errors import ConfigError
+
+
+def parse_window(text: str, turns_total: float, stationary_turns: float) -> tuple[float, float, str]:
+    if text == "first-half-turn":
+        return 0.0, 0.5, "first_half_turn"
+    if text == "stationary":
+        return turns_total - stationary_turns, turns_total + 1e-9, "stationary"
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*:\s*([0-9.eE+-]+)\s*", text or "")
+    if not m or float(m.group(2)) <= float(m.group(1)):
+        raise ConfigError([f"--window = {text!r}: allowed: first-half-turn, stationary, or T0:T1 in turns with T1 > T0"])
+    t0, t1 = float(m.group(1)), float(m.group(2))
+    return t0, t1, f"turns_{t0:g}_{t1:g}"
+
+
+def parse_grid(text: str) -> tuple[int, int, int]:
+    m = re.fullmatch(r"\s*(\d+)x(\d+)x(\d+)\s*", text or "")
+    if not m or min(int(g) for g in m.groups()) < 1:
+        raise ConfigError([f"--grid = {text!r}: must be NXxNYxNZ with positive integers, e.g. 10x10x40"])
+    return tuple(int(g) for g in m.groups())
+
+
+def parse_radius(text: str, d: float) -> float:
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(d?)\s*", str(text))
+    if not m:
+        raise ConfigError([f"--radius = {text!r}: a length in metres or a multiple of d such as 2d"])
+    v = float(m.group(1)) * (d if m.group(2) else 1.0)
+    if not v > 0:
+        raise ConfigError([f"--radius = {text!r}: must be > 0"])
+    return v
+
+
+def local_minimum_above(z, p, valid, z_lo, z_hi) -> float:
+    """Height [m] of the deepest interior local minimum of the profile p(z) in (z_lo, z_hi), or
+    NaN when the profile has none there (e.g. pressure falling monotonically to the surface)."""
+    sel = valid & (z > z_lo) & (z < z_hi)
+    zz, pp = z[sel], p[sel]
+    if len(pp) < 3:
+        return float("nan")
+    k = np.nonzero((pp[1:-1] < pp[:-2]) & (pp[1:-1] <= pp[2:]))[0] + 1
+    return float(zz[k[np.argmin(pp[k])]]) if len(k) else float("nan")
+
+
+def _frame(x, contacts, stirrer_vertices, angle, rotating):
+    if not rotating:
+        return x, contacts, stirrer_vertices
+    qt = rotation_z(angle).T
+    c = dict(contacts)
+    c["force"] = contacts["force"] @ qt.T
+    c["branch"] = contacts["branch"] @ qt.T
+    sv = None if stirrer_vertices is None else stirrer_vertices @ qt.T
+    return x @ qt.T, c, sv
+
+
+def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10, 40), radius="2d", device="cpu", log=print) -> dict:
+    """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/."""
+    import h5py  # noqa: PLC0415
+
+    if frame not in ("rotating", "lab"):
+        raise ConfigError([f"--frame = {frame!r}: allowed: rotating, lab"])
+    try:
+        h = h5py.File(path, "a")
+    except OSError as exc:
+        raise ConfigError([f"{path!r}: not a readable HDF5 file ({exc})"]) from None
+    with h:
+        if "scenario" not in h.attrs:
+            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+        if "snapshots" not in h or len(h["snapshots"]) == 0:
+            raise ConfigError([f"{path!r} has no snapshots: run the scenario with output.snapshot_every_turns > 0"])
+        scn = json.loads(h.attrs["scenario"])
+        der = scn["derived"]
+        d = scn["beads"]["d"]
+        L, D = scn["stirrer"]["length"], scn["stirrer"]["diameter"]
+        R = parse_radius(radius, d)
+        t0, t1, wname = parse_window(window, scn["stirrer"]["turns"], der["stationary_turns"])
+        snaps = sorted(h["snapshots"].keys(), key=int)
+        chosen = [s for s in snaps if t0 <= h["snapshots"][s].attrs["turns"] <= t1]
+        if not chosen:
+            have = [round(float(h["snapshots"][s].attrs["turns"]), 3) for s in snaps]
+            raise ConfigError([f"--window {window!r} ({t0:g} to {t1:g} turns) holds no snapshot; snapshots are at turns {have}"])
+        Rc = der["container_radius"]
+        zs = float(h.attrs.get("free_surface_height", scn["container"]["height"]))
+        za = der["axis_height"]
+        grid = Grid((-Rc, -Rc, 0.0), (Rc, Rc, zs), grid_shape)
+        line = np.column_stack([np.zeros(200), np.zeros(200), np.linspace(0.0, zs, 200)])
+        pts = np.vstack([grid.points, line])
+        acc = {}
+        wall_fraction = []
+        for s in chosen:
+            x, r, c, meta = from_snapshot(h["snapshots"][s])
+            xr, cr, sv = _frame(x, c, meta.get("stirrer_vertices"), float(meta.get("mesh_angle", 0.0)), frame == "rotating")
+            stir = None if sv is None else dict(vertices=sv, triangles=meta["stirrer_triangles"])
+            f = coarse_grain(xr, r, cr, pts, R, device=device, container=dict(radius=Rc, floor=0.0, top=zs), stirrer=stir)
+            for k in ("stress", "volume_fraction", "pressure"):
+                acc[k] = acc.get(k, 0.0) + f[k]
+            acc["valid"] = f["valid"] if "valid" not in acc else (acc["valid"] & f["valid"])
+            # weight of the beads above the axis carried by the walls: vertical force of the side
+            # wall on those beads over their weight (m from the density)
+            m = scn["beads"]["density"] * math.pi * d**3 / 6
+            above = x[:, 2] > za
+            wall = (c["kind"] == 1) & (c["id_j"] == 1) & above[c["id_i"]]
+            wall_fraction.append(float(c["force"][wall, 2].sum() / (m * 9.81 * above.sum())) if above.any() else float("nan"))
+        n = len(chosen)
+        stress = acc["stress"] / n
+        P = acc["pressure"] / n
+        phi = acc["volume_fraction"] / n
+        valid = acc["valid"]
+        ng = grid.size
+        lam, vec = principal_stresses(stress[:ng])
+        zline = line[:, 2]
+        Pl, phil, vl = P[ng:], phi[ng:], valid[ng:]
+        z_drop = local_minimum_above(zline, Pl, vl, za + 0.5 * D, zs - R)
+        first_above = np.nonzero(vl & (zline > za + 0.5 * D))[0]
+        p_cyl = float(Pl[first_above[0]]) if len(first_above) else float("nan")
+        out = {"window": wname, "frame": frame, "snapshots": n, "turns_from": t0, "turns_to": t1, "radius": R,
+               "z_drop": z_drop, "bubble_size": z_drop - za, "bubble_size_over_L": (z_drop - za) / L,
+               "pressure_above_stirrer": p_cyl, "pressure_scale_rho_g_L": scn["beads"]["density"] * 9.81 * L,
+               "wall_weight_fraction": float(np.nanmean(wall_fraction))}
+        gname = f"analysis/{wname}_{frame}"
+        if gname in h:
+            del h[gname]
+        g = h.create_group(gname)
+        for k, v in out.items():
+            g.attrs[k] = v
+        g.attrs["grid_shape"] = np.array(grid.shape)
+        g.attrs["units"] = "stress, pressure [Pa]; points, z [m]; volume_fraction [-]"
+        g.create_dataset("points", data=grid.points)
+        g.create_dataset("stress", data=stress[:ng])
+        g.create_dataset("pressure", data=P[:ng])
+        g.create_dataset("volume_fraction", data=phi[:ng])
+        g.create_dataset("valid", data=valid[:ng])
+        g.create_dataset("principal_stresses", data=lam)
+        g.create_dataset("principal_directions", data=vec)
+        a = g.create_group("axis_profile")
+        a.create_dataset("z", data=zline)
+        a.create_dataset("pressure", data=Pl)
+        a.create_dataset("volume_fraction", data=phil)
+        a.create_dataset("valid", data=vl)
+    log(f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
+        f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L), pressure above the stirrer "
+        f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "
+        f"of the weight above the axis")
+    return out
