@@ -83,8 +83,10 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
-        if self.max_near_mesh_particles is not None and not (isinstance(self.max_near_mesh_particles, (int, np.integer)) and self.max_near_mesh_particles >= 1):
-            p.append(f"max_near_mesh_particles = {self.max_near_mesh_particles!r}: must be an integer >= 1")
+        for name in ("max_near_mesh_particles", "max_recorded_contacts"):
+            val = getattr(self, name)
+            if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):
+                p.append(f"{name} = {val!r}: must be an integer >= 1")
         if not (0 < self.max_overlap_fraction <= 0.5):
             p.append(f"max_overlap_fraction = {self.max_overlap_fraction!r}: allowed range is (0, 0.5]")
         if not (self.damping >= 0 and math.isfinite(self.damping)):
@@ -164,8 +166,6 @@ class Simulation:
         problems = cfg.problems(d_max)
         if not (isinstance(dt, (float, int)) and dt > 0 and math.isfinite(dt)):
             problems.append(f"dt = {dt!r}: must be a positive number of seconds")
-        if cfg.max_recorded_contacts is not None and not (isinstance(cfg.max_recorded_contacts, (int, np.integer)) and cfg.max_recorded_contacts >= 1):
-            problems.append(f"max_recorded_contacts = {cfg.max_recorded_contacts!r}: must be an integer >= 1")
         if problems:
             raise ConfigError(problems)
         self.model = model
@@ -200,7 +200,6 @@ class Simulation:
         self._setup_sort_buffers()
         self._record_launches()
         self._graph = None
-        self._steps_done = 0
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
         self._rebuild()
@@ -416,7 +415,6 @@ class Simulation:
             else:
                 self._block(k)
             done += k
-            self._steps_done += k
             self.check()
 
     def _warm_sort(self):
@@ -444,7 +442,6 @@ class Simulation:
                                                          device=self.device, record_cmd=True)
         self._rec_on.count.zero_()
         self._step(force_launches=list(self._rec_launches.values()))
-        self._steps_done += 1
         self.check()
         k = min(int(self._rec_on.count.numpy()[0]), self._rec_on.kind.shape[0])
         r = self._rec_on
