@@ -169,3 +169,26 @@ def test_pyvista_reads_files(tmp_path):
     assert mesh.n_points == 4 and mesh.n_cells == 2
     assert np.array_equal(np.asarray(mesh.faces).reshape(-1, 4)[:, 1:], tris)
     assert np.array_equal(mesh.cell_data["area"], [0.5, 0.5])
+
+
+def test_image_vti_orders_points_x_fastest(tmp_path):
+    import base64
+    import xml.etree.ElementTree as ET
+
+    from warpdem.vtk import write_image_vti
+
+    ix, iy, iz = np.meshgrid(np.arange(3), np.arange(4), np.arange(5), indexing="ij")
+    field = ix + 10.0 * iy + 100.0 * iz
+    tensor = np.broadcast_to(np.arange(9.0).reshape(3, 3), (3, 4, 5, 3, 3))
+    path = tmp_path / "f.vti"
+    write_image_vti(path, (0.0, 0.0, 0.0), (1e-3, 1e-3, 2e-3), (3, 4, 5), {"f": field, "t": tensor})
+    img = ET.parse(path).getroot().find("ImageData")
+    assert img.attrib["WholeExtent"] == "0 2 0 3 0 4"
+    arrays = {a.attrib["Name"]: a for a in img.iter("DataArray")}
+    raw = base64.b64decode(arrays["f"].text.strip())
+    vals = np.frombuffer(raw[4:], "<f8")
+    # VTK point order: index = ix + nx (iy + ny iz)
+    np.testing.assert_array_equal(vals, np.array([x + 10 * y + 100 * z for z in range(5) for y in range(4) for x in range(3)], dtype=float))
+    assert arrays["t"].attrib["NumberOfComponents"] == "9"
+    with pytest.raises(ValueError, match="expected shape"):
+        write_image_vti(path, (0, 0, 0), (1, 1, 1), (3, 4, 6), {"f": field})

@@ -77,8 +77,10 @@ def _frame(x, contacts, stirrer_vertices, angle, rotating):
     return x @ qt.T, c, sv
 
 
-def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10, 40), radius="2d", device="cpu", log=print) -> dict:
-    """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/."""
+def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10, 40), radius="2d", device="cpu", log=print,
+            vti: bool = True) -> dict:
+    """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/, and
+    (vti) the fields as `<path without .h5>_<window>_<frame>.vti` for ParaView."""
     import h5py  # noqa: PLC0415
 
     if frame not in ("rotating", "lab"):
@@ -161,6 +163,16 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
         a.create_dataset("pressure", data=Pl)
         a.create_dataset("volume_fraction", data=phil)
         a.create_dataset("valid", data=vl)
+    if vti:
+        import os  # noqa: PLC0415
+
+        from .vtk import write_image_vti  # noqa: PLC0415
+
+        vti_path = f"{os.path.splitext(path)[0]}_{wname}_{frame}.vti"
+        write_image_vti(vti_path, grid.points[0], grid.cell, grid.shape,
+                        {"pressure": grid.reshape(P[:ng]), "volume_fraction": grid.reshape(phi[:ng]), "valid": grid.reshape(valid[:ng]),
+                         "stress": grid.reshape(stress[:ng]), "major_direction": grid.reshape(vec[:, :, 0])})
+        out["vti"] = vti_path
     log(f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
         f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L), pressure above the stirrer "
         f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "

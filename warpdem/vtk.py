@@ -14,7 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["write_particles_vtp", "write_mesh_vtp"]
+__all__ = ["write_particles_vtp", "write_mesh_vtp", "write_image_vti"]
 
 # The header holds each array's byte count; UInt32 is what older readers expect, UInt64 is
 # used only when an array would overflow it (VTK has read header_type since file version 1.0).
@@ -247,3 +247,43 @@ def write_mesh_vtp(path, vertices, triangles, cell_data=None):
         ("Polys", {}, polys_idx),
     ])
     _write_atomic(path, text)
+
+
+def write_image_vti(path, origin, spacing, shape, point_data):
+    """Write fields on a regular grid as VTK ImageData (.vti) for ParaView.
+
+    origin: (3,) position of the first point [m]; spacing: (3,) point spacing [m];
+    shape: (nx, ny, nz); point_data: name -> array of shape (nx, ny, nz) (scalar),
+    (nx, ny, nz, 3) (vector) or (nx, ny, nz, 3, 3) (tensor, written with 9 components).
+    Arrays are indexed [ix, iy, iz] as warpdem.coarse.Grid.reshape returns them."""
+    shape = tuple(int(n) for n in shape)
+    if len(shape) != 3 or min(shape) < 1:
+        raise ValueError(f"shape: expected three positive counts, got {shape!r}")
+    arrays = _Arrays()
+    indices = []
+    for name, values in point_data.items():
+        _check_name(name, "point_data")
+        v = np.asarray(values)
+        if v.shape[:3] != shape:
+            raise ValueError(f"point_data[{name!r}]: expected shape {shape} + components, got {v.shape}")
+        comps = int(np.prod(v.shape[3:])) if v.ndim > 3 else 1
+        # VTK orders points with x fastest: transpose (ix, iy, iz, ...) -> (iz, iy, ix, ...)
+        flat = np.ascontiguousarray(np.transpose(v, (2, 1, 0) + tuple(range(3, v.ndim)))).reshape(-1)
+        if flat.dtype == np.bool_:
+            flat, vtk_type = flat.astype(np.uint8), "UInt8"
+        elif np.issubdtype(flat.dtype, np.integer):
+            flat, vtk_type = flat.astype("<i4"), "Int32"
+        else:
+            flat, vtk_type = flat.astype("<f8"), "Float64"
+        indices.append(arrays.add(flat, vtk_type, name=name, components=comps))
+    header_type = arrays.header_type()
+    ext = f"0 {shape[0] - 1} 0 {shape[1] - 1} 0 {shape[2] - 1}"
+    o = " ".join(repr(float(c)) for c in origin)
+    s = " ".join(repr(float(c)) for c in spacing)
+    out = ['<?xml version="1.0"?>\n',
+           f'<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="{header_type}">\n',
+           f'  <ImageData WholeExtent="{ext}" Origin="{o}" Spacing="{s}">\n',
+           f'    <Piece Extent="{ext}">\n', "      <PointData>\n"]
+    out.extend(arrays.render(i, header_type, "        ") for i in indices)
+    out += ["      </PointData>\n", "      <CellData/>\n", "    </Piece>\n", "  </ImageData>\n", "</VTKFile>\n"]
+    _write_atomic(path, "".join(out))
