@@ -223,3 +223,22 @@ def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp
         h.create_group("snapshots")
     r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "has no snapshots" in r.stderr
+
+
+def test_plots_are_written_and_not_blank(tiny_run, tmp_path):
+    import shutil
+
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "p.h5"
+    shutil.copy(tiny_run["out"], out)
+    r = subprocess.run([sys.executable, "-m", "warpdem", "plot", str(out), "--figure", "profiles"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "has no analysis" in r.stderr
+    assert subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--grid", "6x6x10"], capture_output=True, timeout=300).returncode == 0
+    import matplotlib.image as mpimg
+
+    for fig in ("drag", "profiles", "pressure-map", "ellipses"):
+        png = tmp_path / f"{fig}.png"
+        r = subprocess.run([sys.executable, "-m", "warpdem", "plot", str(out), "--figure", fig, "-o", str(png)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-1500:]
+        img = mpimg.imread(png)
+        assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # drawn, not a blank canvas

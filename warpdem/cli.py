@@ -31,8 +31,13 @@ def main(argv=None) -> int:
     a.add_argument("--grid", default="10x10x40", help="grid points NXxNYxNZ over the container (default 10x10x40)")
     a.add_argument("--radius", default="2d", help="averaging radius, metres or a multiple of d (default 2d)")
     a.add_argument("--device", default="cpu", help="cpu or cuda:0")
+    pl = sub.add_parser("plot", help="draw a figure (PNG) from a run and its analysis")
+    pl.add_argument("file")
+    pl.add_argument("--figure", required=True, help="drag, profiles, pressure-map or ellipses")
+    pl.add_argument("--analysis", default=None, help="analysis group, e.g. stationary_rotating (default: the first)")
+    pl.add_argument("-o", "--output", default=None, help="PNG file (default: <file>_<figure>.png)")
     args = p.parse_args(argv)
-    if args.command in ("run", "info", "analyze"):
+    if args.command in ("run", "info", "analyze", "plot"):
         import warp as wp  # noqa: PLC0415
 
         from .errors import ConfigError, SimulationError  # noqa: PLC0415
@@ -43,6 +48,11 @@ def main(argv=None) -> int:
                 from .runner import info  # noqa: PLC0415
 
                 print(info(args.file))
+                return 0
+            if args.command == "plot":
+                from .plots import plot  # noqa: PLC0415
+
+                print(f"wrote {plot(args.file, args.figure, args.analysis, args.output)}")
                 return 0
             if args.command == "analyze":
                 from .analysis import analyze, parse_grid  # noqa: PLC0415

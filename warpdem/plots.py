@@ -1,0 +1,127 @@
+"""Figures from an analysed run (matplotlib, off-screen; imported only by `warpdem plot`).
+
+    warpdem plot run.h5 --figure drag|profiles|pressure-map|ellipses [--analysis stationary_rotating] [-o out.png]
+
+- drag: dimensionless drag F / (rho_g g L^2 D) against turns (paper Fig. 2).
+- profiles: pressure and volume fraction along the central vertical axis, first half turn
+  and stationary state when both were analysed (Figs. 5c, 6a).
+- pressure-map: coarse-grained pressure in the vertical plane through the stirrer axis, in
+  units of rho_g g L, with the stirrer outline (a 2D cut of Fig. 5).
+- ellipses: the principal stresses in that plane drawn as ellipses with axes sigma.n / P
+  along the in-plane principal directions, coloured by P (a 2D cut of Fig. 7).
+3D isosurfaces and ellipsoids rendered with pyvista are not implemented yet.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from .errors import ConfigError
+
+FIGURES = ("drag", "profiles", "pressure-map", "ellipses")
+
+
+def _plt():
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    return plt
+
+
+def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None) -> str:
+    import h5py  # noqa: PLC0415
+
+    if figure not in FIGURES:
+        raise ConfigError([f"--figure = {figure!r}: allowed: {', '.join(FIGURES)}"])
+    try:
+        h = h5py.File(path, "r")
+    except OSError as exc:
+        raise ConfigError([f"{path!r}: not a readable HDF5 file ({exc})"]) from None
+    plt = _plt()
+    with h:
+        if "scenario" not in h.attrs:
+            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+        scn = json.loads(h.attrs["scenario"])
+        L, D, rho = scn["stirrer"]["length"], scn["stirrer"]["diameter"], scn["beads"]["density"]
+        scale_p = rho * 9.81 * L
+        out = output or f"{os.path.splitext(path)[0]}_{figure}.png"
+        fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
+        if figure == "drag":
+            ts = h["timeseries"]
+            rot = ts["stage"][:] == 4
+            if not rot.any():
+                raise ConfigError([f"{path!r}: the rotation stage has no time-series rows yet"])
+            ax.plot(ts["turns"][:][rot], ts["drag_force"][:][rot] / (rho * 9.81 * L**2 * D), lw=0.8)
+            ax.set_xlabel("number of rotations")
+            ax.set_ylabel(r"$F_{drag} / (\rho_g g L^2 D)$")
+            ax.set_title(f"{scn['name']}: h/L = {h.attrs.get('depth_over_L', float('nan')):.2f}")
+        else:
+            groups = sorted(h["analysis"].keys()) if "analysis" in h else []
+            if not groups:
+                raise ConfigError([f"{path!r} has no analysis: run `warpdem analyze {path}` first"])
+            if figure == "profiles":
+                fig.clf()
+                a1, a2 = fig.subplots(1, 2, sharey=True)
+                for gname in groups:
+                    a = h["analysis"][gname]["axis_profile"]
+                    z, v = a["z"][:], a["valid"][:]
+                    a1.plot(a["pressure"][:][v] / scale_p, z[v] / L, label=gname.replace("_", " "))
+                    a2.plot(a["volume_fraction"][:][v], z[v] / L)
+                za = scn["derived"]["axis_height"] / L
+                for axx in (a1, a2):
+                    axx.axhline(za, color="k", ls=":", lw=0.8)
+                a1.set_xlabel(r"$P / (\rho_g g L)$")
+                a2.set_xlabel(r"$\phi$")
+                a1.set_ylabel("z / L")
+                a1.legend(fontsize=7)
+            else:
+                gname = analysis or groups[0]
+                if gname not in h["analysis"]:
+                    raise ConfigError([f"--analysis = {gname!r}: not in the file (have {groups})"])
+                g = h["analysis"][gname]
+                shape = tuple(g.attrs["grid_shape"])
+                pts = g["points"][:].reshape(shape + (3,))
+                j = shape[1] // 2  # the vertical plane y ~ 0, through the stirrer axis (rotating frame)
+                x, z = pts[:, j, :, 0], pts[:, j, :, 2]
+                P = g["pressure"][:].reshape(shape)[:, j, :]
+                valid = g["valid"][:].reshape(shape)[:, j, :]
+                Pm = np.where(valid, P / scale_p, np.nan)
+                za = scn["derived"]["axis_height"]
+                if figure == "pressure-map":
+                    cs = ax.contourf(x / L, z / L, Pm, levels=12, cmap="viridis")
+                    fig.colorbar(cs, ax=ax, label=r"$P / (\rho_g g L)$")
+                else:
+                    from matplotlib.patches import Ellipse  # noqa: PLC0415
+
+                    S = g["stress"][:].reshape(shape + (3, 3))[:, j, :][..., [0, 2]][..., [0, 2], :]
+                    cmap = plt.get_cmap("viridis")
+                    finite = Pm[np.isfinite(Pm)]
+                    lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
+                    cell = min(np.diff(x[:, 0]).mean(), np.diff(z[0]).mean())
+                    for a in range(shape[0]):
+                        for b in range(shape[2]):
+                            if not valid[a, b] or P[a, b] <= 0:
+                                continue
+                            lam, vec = np.linalg.eigh(S[a, b])
+                            w, hgt = 0.45 * cell * np.abs(lam[::-1]) / P[a, b]
+                            ang = np.degrees(np.arctan2(vec[1, -1], vec[0, -1]))
+                            c = cmap((Pm[a, b] - lo) / (hi - lo + 1e-30))
+                            ax.add_patch(Ellipse((x[a, b] / L, z[a, b] / L), w / L, hgt / L, angle=ang, color=c))
+                    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(lo, hi))
+                    fig.colorbar(sm, ax=ax, label=r"$P / (\rho_g g L)$")
+                    ax.set_aspect("equal")
+                ax.add_patch(plt.Rectangle((-0.5, (za - 0.5 * D) / L), 1.0, D / L, fill=False, color="w" if figure == "pressure-map" else "k"))
+                ax.set_xlim(x.min() / L, x.max() / L)
+                ax.set_ylim(z.min() / L, z.max() / L)
+                ax.set_xlabel("x / L (frame of the stirrer)")
+                ax.set_ylabel("z / L")
+                ax.set_title(f"{scn['name']}: {gname.replace('_', ' ')}")
+        fig.tight_layout()
+        fig.savefig(out)
+        plt.close(fig)
+    return out
