@@ -59,3 +59,18 @@ def test_dt_change_reaches_the_captured_graph(settled_state):
     sim.set_dt(0.5 * sim._dt_host)
     sim.run(100)
     assert sim.time - t0 == pytest.approx(100 * sim._dt_host, rel=1e-12)
+
+
+def test_coarse_graining_same_on_cpu_and_cuda(settled_state):
+    # the coarse-graining kernels in float64 give the same fields on both devices (1e-12 relative)
+    from warpdem.coarse import Grid, coarse_grain
+
+    sim = _load("cpu", settled_state)
+    rec = sim.record_step()
+    x = sim.positions()
+    r = sim.model.particle_radius_host
+    grid = Grid((-5e-3, -5e-3, 0.0), (5e-3, 5e-3, 0.02), (6, 6, 12))
+    a = coarse_grain(x, r, rec, grid, 4e-3, device="cpu")
+    b = coarse_grain(x, r, rec, grid, 4e-3, device="cuda:0")
+    for k in ("stress", "volume_fraction", "pressure"):
+        np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-12 * np.abs(a[k]).max())
