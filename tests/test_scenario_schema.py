@@ -100,3 +100,25 @@ def test_yaml_file_and_cli_exit_code(tmp_path):
     assert p.returncode == 2
     assert "beads.d = -0.002" in p.stderr and "beads.e = 0" in p.stderr and "stirrer.depth: required" in p.stderr
     assert not (tmp_path / "x.h5").exists()  # nothing simulated, nothing written
+
+
+def test_pour_friction_is_set_during_pouring_and_restored(tmp_path):
+    # fill.mu_during_pour changes the bead-bead friction of the device tables during stages
+    # 1-3 only; the settled bed and the rotation use beads.mu
+    from warpdem.runner import Runner
+
+    d = copy.deepcopy(BASE)
+    d["fill"] = {"mu_during_pour": 0.0}
+    d["container"]["height"] = 0.03
+    d["stirrer"]["depth"] = 0.015
+    r = Runner(Scenario(d), str(tmp_path / "x.h5"), device="cpu")
+    r.meta["stage"] = "pour_below"
+    x = r._lattice(200, 0.0015)
+    sim = r._make_sim(x, False, r._domain(float(x[:, 2].max())))
+    n = len(r.mats.materials)
+    assert sim.model.pairs.mu.numpy()[r.bead * n + r.bead] == 0.0
+    assert sim.model.pairs.mu.numpy()[r.bead * n + r.wall] == pytest.approx(0.5)
+    sim.set_pair(r.bead, r.bead, mu=r.r["beads"]["mu"])
+    assert sim.model.pairs.mu.numpy()[r.bead * n + r.bead] == pytest.approx(0.5)
+    with pytest.raises(ConfigError):
+        sim.set_pair(r.bead, r.bead, mu=-1.0)

@@ -159,7 +159,11 @@ class Runner:
                                domain=domain, check_every=self.block)
         self.with_mesh = with_mesh
         self.domain = domain
-        return Simulation(b.finalize(self.device), dt=self.der["dt"], config=cfg)
+        sim = Simulation(b.finalize(self.device), dt=self.der["dt"], config=cfg)
+        mu_pour = self.r["fill"]["mu_during_pour"]
+        if mu_pour is not None and self.meta["stage"] in ("pour_below", "place_cylinder", "pour_above"):
+            sim.set_pair(self.bead, self.bead, mu=mu_pour)
+        return sim
 
     def _domain(self, top):
         R = self.der["container_radius"]
@@ -357,11 +361,12 @@ class Runner:
             meta = json.loads(str(z["meta"]))
             if meta["scenario"] != self.scn.to_text():
                 raise ConfigError([f"--resume: the scenario differs from the one in {self.ckpt!r}; resume with the same file or start anew"])
+            # the stage first: _make_sim sets the pour friction from it
+            self.meta = {k: meta[k] for k in ("stage", "entered", "stage_t0", "stage_step0", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
             self.sim = self._make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]))
             self.sim.restore_exact_state({k[6:]: z[k] for k in z.files if k.startswith("exact/")})
             self.rows = {k: z["ts/" + k].tolist() for k in TIMESERIES}
         self.rng.bit_generator.state = meta["rng"]
-        self.meta = {k: meta[k] for k in ("stage", "entered", "stage_t0", "stage_step0", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
         try:
             with self._h5() as h:
                 for name in list(h["snapshots"].keys()):
@@ -488,6 +493,7 @@ class Runner:
 
     def _stage_settle(self):
         if not self.meta["entered"]:
+            self.sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])  # friction back after the pour
             self._enter()
         settled = self._settle_until(3, 0.0, "4 settle")
         x = self.sim.positions()

@@ -85,6 +85,7 @@ SCHEMA = {
         "count": Key(int, None, 1, 10**9, nullable=True, doc="bead count (default from the packing fraction)"),
         "lattice_spacing": Key(float, 1.2, 1.05, 3.0, unit="d", doc="spacing of the insertion lattice"),
         "jitter": Key(float, 0.02, 0.0, 0.02, unit="d", doc="random displacement of inserted beads (keeps spacing - 2 jitter > 1)"),
+        "mu_during_pour": Key(float, None, 0.0, 10.0, nullable=True, doc="bead-bead friction while pouring (stages 1-3; e.g. 0 for a dense bed), restored before settling (default: beads.mu)"),
     },
     "settle": {
         "ke_per_bead": Key(float, None, 0.0, 1.0, lo_open=True, unit="J", nullable=True, doc="settled when the mean kinetic energy per bead falls below this (default 1e-6 m g d)"),

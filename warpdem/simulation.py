@@ -477,6 +477,16 @@ class Simulation:
         self._dt_host = float(dt)
         self.dt.fill_(float(dt))
 
+    def set_pair(self, a, b, e: float | None = None, mu: float | None = None):
+        """Change the restitution and/or friction of a material pair during a run (validated
+        like MaterialTable.set_pair); the device tables are rewritten, graphs see the change."""
+        mats = self.model.materials
+        e0, mu0 = mats.pair(a, b)
+        mats.set_pair(a, b, e=e0 if e is None else e, mu=mu0 if mu is None else mu)
+        t = mats.tables()
+        for k in ("y_eff", "g_eff", "beta", "mu"):
+            getattr(self.model.pairs, k).assign(t[k])
+
     def set_mesh_motion(self, mesh: int, omega: float | None = None, velocity=None):
         """Set a mesh's angular velocity [rad/s] about its axis and/or its velocity [m/s]."""
         if not 0 <= mesh < self.model.mesh_count:
