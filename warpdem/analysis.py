@@ -81,17 +81,11 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
             vti: bool = True) -> dict:
     """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/, and
     (vti) the fields as `<path without .h5>_<window>_<frame>.vti` for ParaView."""
-    import h5py  # noqa: PLC0415
+    from .runner import open_output  # noqa: PLC0415
 
     if frame not in ("rotating", "lab"):
         raise ConfigError([f"--frame = {frame!r}: allowed: rotating, lab"])
-    try:
-        h = h5py.File(path, "a")
-    except OSError as exc:
-        raise ConfigError([f"{path!r}: not a readable HDF5 file ({exc})"]) from None
-    with h:
-        if "scenario" not in h.attrs:
-            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+    with open_output(path, "a") as h:
         if "snapshots" not in h or len(h["snapshots"]) == 0:
             raise ConfigError([f"{path!r} has no snapshots: run the scenario with output.snapshot_every_turns > 0"])
         scn = json.loads(h.attrs["scenario"])

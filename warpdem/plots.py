@@ -34,18 +34,12 @@ def _plt():
 
 
 def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None) -> str:
-    import h5py  # noqa: PLC0415
+    from .runner import open_output  # noqa: PLC0415
 
     if figure not in FIGURES:
         raise ConfigError([f"--figure = {figure!r}: allowed: {', '.join(FIGURES)}"])
-    try:
-        h = h5py.File(path, "r")
-    except OSError as exc:
-        raise ConfigError([f"{path!r}: not a readable HDF5 file ({exc})"]) from None
     plt = _plt()
-    with h:
-        if "scenario" not in h.attrs:
-            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+    with open_output(path) as h:
         scn = json.loads(h.attrs["scenario"])
         L, D, rho = scn["stirrer"]["length"], scn["stirrer"]["diameter"], scn["beads"]["density"]
         scale_p = rho * 9.81 * L

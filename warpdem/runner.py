@@ -586,17 +586,23 @@ def run_scenario(scenario: Scenario, output: str, device=None, resume=False, log
     return Runner(scenario, output, device=device, log=log).run(resume=resume)
 
 
-def info(path: str) -> str:
-    """A human summary of an output file: scenario, progress, summary numbers."""
+def open_output(path: str, mode: str = "r"):
+    """Open a warpdem output file (h5py.File), or raise ConfigError saying why it is not one."""
     import h5py  # noqa: PLC0415
 
     try:
-        h = h5py.File(path, "r")
+        h = h5py.File(path, mode)
     except OSError as exc:
         raise ConfigError([f"{path!r}: not a readable warpdem HDF5 file ({exc})"]) from None
-    with h:
-        if "scenario" not in h.attrs:
-            raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+    if "scenario" not in h.attrs:
+        h.close()
+        raise ConfigError([f"{path!r}: not a warpdem output (no 'scenario' attribute)"])
+    return h
+
+
+def info(path: str) -> str:
+    """A human summary of an output file: scenario, progress, summary numbers."""
+    with open_output(path) as h:
         scn = json.loads(h.attrs["scenario"])
         ts = h["timeseries"]
         lines = [f"{path}: {scn.get('name')}  status: {h.attrs.get('status')}  stage: {h.attrs.get('stage')}",

@@ -585,29 +585,17 @@ class Simulation:
         st.step.assign(np.array([d["step"]], dtype=np.int64))
         self.set_dt(float(d["dt"]))
         M, K = self.config.max_neighbors, self.config.max_mesh_contacts
-        cnt = np.zeros(n, dtype=np.int32)
-        partner = np.zeros((M, n), dtype=np.int32)
-        spring = np.zeros((M, n, 3), dtype=np.float32)
-        for (i, j), sv in zip(np.asarray(d["pair_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["pair_spring"]).reshape(-1, 3)):
-            if cnt[i] >= M:
-                raise SimulationError([ERROR_TEXT[1].format(max_neighbors=M)])
-            partner[cnt[i], i], spring[cnt[i], i] = j, sv
-            cnt[i] += 1
+        pairs = np.asarray(d["pair_ids"], dtype=np.int64).reshape(-1, 2)
+        cnt, partner, spring = _rows_by_id(pairs[:, 0], pairs[:, 1], d["pair_spring"], M, n, 0, ERROR_TEXT[1].format(max_neighbors=M))
         c.stash_count.assign(cnt)
         c.stash_partner.assign(partner)
         c.stash_spring.assign(spring)
         ws = np.zeros(c.wall_spring.shape + (3,), dtype=np.float32)
-        for (i, w), sv in zip(np.asarray(d["wall_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["wall_spring"]).reshape(-1, 3)):
-            ws[w, i] = sv
+        wids = np.asarray(d["wall_ids"], dtype=np.int64).reshape(-1, 2)
+        ws[wids[:, 1], wids[:, 0]] = np.asarray(d["wall_spring"]).reshape(-1, 3)
         c.wall_spring.assign(ws)
-        mk = np.full((K, n), -1, dtype=np.int32)
-        ms = np.zeros((K, n, 3), dtype=np.float32)
-        fill = np.zeros(n, dtype=np.int32)
-        for (i, key), sv in zip(np.asarray(d["mesh_ids"], dtype=np.int64).reshape(-1, 2), np.asarray(d["mesh_spring"]).reshape(-1, 3)):
-            if fill[i] >= K:
-                raise SimulationError([ERROR_TEXT[4].format(max_mesh_contacts=K)])
-            mk[fill[i], i], ms[fill[i], i] = key, sv
-            fill[i] += 1
+        mids = np.asarray(d["mesh_ids"], dtype=np.int64).reshape(-1, 2)
+        _, mk, ms = _rows_by_id(mids[:, 0], mids[:, 1], d["mesh_spring"], K, n, -1, ERROR_TEXT[4].format(max_mesh_contacts=K))
         c.mesh_contact_key.assign(mk)
         c.mesh_contact_spring.assign(ms)
         self.flags.zero_()
@@ -696,6 +684,24 @@ class Simulation:
                 if a < b:
                     out.append((a, b))
         return np.array(sorted(out), dtype=np.int64).reshape(-1, 2)
+
+
+def _rows_by_id(ids, keys, springs, capacity, n, empty, overflow_message):
+    """History entries (particle id, key, spring) as per-particle rows: counts (n,), keys
+    (capacity, n) filled with `empty`, springs (capacity, n, 3); raises if a row overflows."""
+    ids = np.asarray(ids, dtype=np.int64)
+    springs = np.asarray(springs, dtype=np.float32).reshape(-1, 3)
+    order = np.argsort(ids, kind="stable")
+    ids, keys, springs = ids[order], np.asarray(keys)[order], springs[order]
+    counts = np.bincount(ids, minlength=n).astype(np.int32)
+    if counts.max(initial=0) > capacity:
+        raise SimulationError([overflow_message])
+    slot = np.arange(len(ids)) - (np.cumsum(counts) - counts)[ids]
+    out_keys = np.full((capacity, n), empty, dtype=np.int32)
+    out_springs = np.zeros((capacity, n, 3), dtype=np.float32)
+    out_keys[slot, ids] = keys
+    out_springs[slot, ids] = springs
+    return counts, out_keys, out_springs
 
 
 def _extend_state(d: dict, m: Model) -> dict:
