@@ -10,7 +10,10 @@ beads: {d: 1.5e-3, density: 2500.0, E: 5e+06, nu: 0.45, e: 0.6, mu: 0.5}
 container: {diameter: 0.075, height: 0.195}
 stirrer: {length: 0.030, diameter: 0.005, facets: 32, segments: 12, depth: 0.06, rate: 0.5, turns: 20}
 time_step: {rayleigh_fraction: 0.15}
-fill: {packing_fraction: 0.63}
+# Poured without friction (restored before settling): the insertion lattice falls only a few
+# d, and poured with friction the bed stays loose (phi ~ 0.55), which hides the drag drop
+# after the first half turn in the small runs (see scenarios/small/stir_deep.yaml).
+fill: {packing_fraction: 0.63, mu_during_pour: 0.0}
 settle: {max_time: 3.0}
 output: {timeseries_every: 1000, snapshot_every_turns: 0.5, checkpoint_every_seconds: 300}
 engine: {check_every: 500}
