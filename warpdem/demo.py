@@ -16,15 +16,9 @@ import numpy as np
 import warp as wp
 
 from .materials import Material, MaterialTable, rayleigh_time
-from .mesh import capped_cylinder
+from .mesh import capped_cylinder, segment_distance
 from .model import ModelBuilder
 from .simulation import Simulation, SimulationConfig
-
-
-def _segment_distance(p, a, b):
-    ab = b - a
-    t = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
 
 
 def build(device=None, beads=4000, d=2e-3, E=5e6, seed=0):
@@ -55,7 +49,7 @@ def build(device=None, beads=4000, d=2e-3, E=5e6, seed=0):
         xyz = np.column_stack([g, np.full(len(g), z)])
         xyz[:, :2] += rng.uniform(-0.03, 0.03, (len(g), 2)) * d
         keep = np.hypot(xyz[:, 0], xyz[:, 1]) < Rc - 0.55 * d
-        keep &= _segment_distance(xyz, np.array([-L / 2, 0, z_axis]), np.array([L / 2, 0, z_axis])) > 0.5 * D + 0.55 * d
+        keep &= segment_distance(xyz, np.array([-L / 2, 0, z_axis]), np.array([L / 2, 0, z_axis])) > 0.5 * D + 0.55 * d
         pts.append(xyz[keep])
         k += 1
     x = np.vstack(pts)[:beads]

@@ -129,6 +129,13 @@ class TriMesh:
         return self._topology
 
 
+def segment_distance(points, a, b) -> np.ndarray:
+    """Distance [m] of points (N, 3) to the segment a-b (e.g. the axis of a capped cylinder)."""
+    ab = np.asarray(b, dtype=np.float64) - a
+    t = np.clip(((points - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
 def _frame(axis):
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)

@@ -30,8 +30,9 @@ import numpy as np
 import warp as wp
 
 from . import __version__
+from .coarse import mesh_distance
 from .errors import ConfigError, SimulationError
-from .mesh import capped_cylinder, load_mesh
+from .mesh import capped_cylinder, load_mesh, segment_distance
 from .model import ModelBuilder
 from .scenario import Scenario
 from .simulation import Simulation, SimulationConfig, subset_state
@@ -73,38 +74,6 @@ class Log:
             self.stream.write(msg + "\n")
             self.stream.flush()
             self.last = now
-
-
-def _segment_points_distance(p, a, b):
-    ab = b - a
-    t = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
-
-
-def _points_triangles_distance(p, tri):
-    """Distance of points (N,3) to the nearest of triangles (T,3,3), vectorised (numpy)."""
-    best = np.full(len(p), np.inf)
-    for k in range(0, len(tri), 64):
-        t = tri[k : k + 64]
-        a, b, c = t[:, 0][None], t[:, 1][None], t[:, 2][None]
-        q = p[:, None, :]
-        ab, ac = b - a, c - a
-        nrm = np.cross(ab, ac)
-        nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
-        dist_plane = np.abs(np.sum((q - a) * nrm, axis=-1))
-        proj = q - np.sum((q - a) * nrm, axis=-1, keepdims=True) * nrm
-
-        def inside(u, v, w):
-            return np.sum(np.cross(v - u, proj - u) * nrm, axis=-1) >= 0
-
-        face = inside(a, b, c) & inside(b, c, a) & inside(c, a, b)
-        d = np.where(face, dist_plane, np.inf)
-        for u, v in ((a, b), (b, c), (c, a)):
-            uv = v - u
-            s = np.clip(np.sum((q - u) * uv, axis=-1) / np.sum(uv * uv, axis=-1), 0, 1)
-            d = np.minimum(d, np.linalg.norm(q - (u + s[..., None] * uv), axis=-1))
-        best = np.minimum(best, d.min(axis=1))
-    return best
 
 
 class Runner:
@@ -190,10 +159,10 @@ class Runner:
             layer = np.column_stack([g, np.full(len(g), z)])
             if self.with_mesh and abs(z - za) < reach:
                 if st["stl"]:
-                    clear = _points_triangles_distance(layer, self.stirrer.vertices[self.stirrer.triangles]) > self.radius + jit + 0.05 * self.d
+                    clear = mesh_distance(layer, self.stirrer.vertices, self.stirrer.triangles) > self.radius + jit + 0.05 * self.d
                 else:
                     a, b = np.array([-L / 2, 0, za]), np.array([L / 2, 0, za])
-                    clear = _segment_points_distance(layer, a, b) > 0.5 * D + self.radius + jit + 0.05 * self.d
+                    clear = segment_distance(layer, a, b) > 0.5 * D + self.radius + jit + 0.05 * self.d
                 layer = layer[clear]
             layer = layer + np.column_stack([self.rng.uniform(-jit, jit, (len(layer), 3))])
             out.append(layer[: count - total])
@@ -461,12 +430,12 @@ class Runner:
         st = self.sim.get_state()
         x = st["particle_x"]
         if self.r["stirrer"]["stl"]:
-            dist = _points_triangles_distance(x, self.stirrer.vertices[self.stirrer.triangles])
+            dist = mesh_distance(x, self.stirrer.vertices, self.stirrer.triangles)
         else:
             s = self.r["stirrer"]
             za = self.der["axis_height"]
             a, b = np.array([-s["length"] / 2, 0, za]), np.array([s["length"] / 2, 0, za])
-            dist = _segment_points_distance(x, a, b) - 0.5 * s["diameter"]
+            dist = segment_distance(x, a, b) - 0.5 * s["diameter"]
         keep = np.nonzero(dist > self.radius + 0.01 * self.d)[0]
         removed = len(x) - len(keep)
         self.sim = self._make_sim(x[keep], True, self.domain)
