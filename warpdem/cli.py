@@ -33,9 +33,11 @@ def main(argv=None) -> int:
     a.add_argument("--device", default="cpu", help="cpu or cuda:0")
     pl = sub.add_parser("plot", help="draw a figure (PNG) from a run and its analysis")
     pl.add_argument("file")
-    pl.add_argument("--figure", required=True, help="drag, profiles, pressure-map or ellipses")
+    pl.add_argument("--figure", required=True, help="drag, profiles, pressure-map, ellipses (matplotlib), or isosurfaces, "
+                    "ellipsoids (3D, pyvista: pip install -e \".[viz]\")")
     pl.add_argument("--analysis", default=None, help="analysis group, e.g. stationary_rotating (default: the first)")
     pl.add_argument("-o", "--output", default=None, help="PNG file (default: <file>_<figure>.png)")
+    pl.add_argument("--size", default=None, help="WIDTHxHEIGHT in pixels (default 720x540, 1200x900 for the 3D figures)")
     args = p.parse_args(argv)
     if args.command in ("run", "info", "analyze", "plot"):
         import warp as wp  # noqa: PLC0415
@@ -52,7 +54,7 @@ def main(argv=None) -> int:
             if args.command == "plot":
                 from .plots import plot  # noqa: PLC0415
 
-                print(f"wrote {plot(args.file, args.figure, args.analysis, args.output)}")
+                print(f"wrote {plot(args.file, args.figure, args.analysis, args.output, args.size)}")
                 return 0
             if args.command == "analyze":
                 from .analysis import analyze, parse_grid  # noqa: PLC0415

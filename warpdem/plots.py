@@ -1,6 +1,7 @@
-"""Figures from an analysed run (matplotlib, off-screen; imported only by `warpdem plot`).
+"""Figures from an analysed run (off-screen; imported only by `warpdem plot`).
 
-    warpdem plot run.h5 --figure drag|profiles|pressure-map|ellipses [--analysis stationary_rotating] [-o out.png]
+    warpdem plot run.h5 --figure drag|profiles|pressure-map|ellipses|isosurfaces|ellipsoids
+                        [--analysis stationary_rotating] [-o out.png] [--size 1200x900]
 
 - drag: dimensionless drag F / (rho_g g L^2 D) against turns (paper Fig. 2).
 - profiles: pressure and volume fraction along the central vertical axis, first half turn
@@ -9,19 +10,50 @@
   units of rho_g g L, with the stirrer outline (a 2D cut of Fig. 5).
 - ellipses: the principal stresses in that plane drawn as ellipses with axes sigma.n / P
   along the in-plane principal directions, coloured by P (a 2D cut of Fig. 7).
-3D isosurfaces and ellipsoids rendered with pyvista are not implemented yet.
+- isosurfaces, ellipsoids: the same fields in 3D (Figs. 5 and 7), rendered with pyvista by
+  warpdem.render3d (pyvista is imported only for these two; `pip install -e ".[viz]"`).
+The 2D figures are matplotlib PNGs, 720 x 540 pixels unless --size says otherwise.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 
 import numpy as np
 
 from .errors import ConfigError
 
-FIGURES = ("drag", "profiles", "pressure-map", "ellipses")
+FIGURES_2D = ("drag", "profiles", "pressure-map", "ellipses")
+FIGURES_3D = ("isosurfaces", "ellipsoids")  # warpdem.render3d (pyvista)
+FIGURES = FIGURES_2D + FIGURES_3D
+DPI = 120
+
+
+def parse_size(text) -> tuple[int, int] | None:
+    """'WxH' (or a (W, H) pair) in pixels -> (W, H); None stays None (each figure's default)."""
+    if text is None:
+        return None
+    if isinstance(text, str):
+        m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+        wh = (int(m.group(1)), int(m.group(2))) if m else None
+    else:
+        wh = tuple(int(v) for v in text) if len(text) == 2 else None
+    if wh is None or not (64 <= wh[0] <= 8192 and 64 <= wh[1] <= 8192):
+        raise ConfigError([f"--size = {text!r}: WIDTHxHEIGHT in pixels, each 64 to 8192, e.g. 1200x900"])
+    return wh
+
+
+def _analysis_group(h, path: str, analysis: str | None) -> str:
+    """Name of the analysis group to draw (default: the first), or a ConfigError."""
+    groups = sorted(h["analysis"].keys()) if "analysis" in h else []
+    if not groups:
+        raise ConfigError([f"{path!r} has no analysis: run `warpdem analyze {path}` first"])
+    gname = analysis or groups[0]
+    if gname not in groups:
+        raise ConfigError([f"--analysis = {gname!r}: not in the file (have {groups})"])
+    return gname
 
 
 def _plt():
@@ -33,18 +65,30 @@ def _plt():
     return plt
 
 
-def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None) -> str:
+def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None, size=None) -> str:
+    """Write `figure` of the run file `path` as a PNG (default <path>_<figure>.png) and return
+    its path; size: (width, height) or 'WxH' in pixels."""
     from .runner import open_output  # noqa: PLC0415
 
     if figure not in FIGURES:
         raise ConfigError([f"--figure = {figure!r}: allowed: {', '.join(FIGURES)}"])
-    plt = _plt()
+    size = parse_size(size)
+    if figure in FIGURES_3D:
+        from .render3d import require_pyvista  # noqa: PLC0415
+
+        require_pyvista(figure)  # before reading the file: the install is the first thing to fix
     with open_output(path) as h:
         scn = json.loads(h.attrs["scenario"])
         L, D, rho = scn["stirrer"]["length"], scn["stirrer"]["diameter"], scn["beads"]["density"]
         scale_p = rho * 9.81 * L
         out = output or f"{os.path.splitext(path)[0]}_{figure}.png"
-        fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
+        if figure in FIGURES_3D:
+            from .render3d import render  # noqa: PLC0415
+
+            return render(h, path, figure, _analysis_group(h, path, analysis), out, size=size)
+        plt = _plt()
+        w, hgt = size or (720, 540)
+        fig, ax = plt.subplots(figsize=(w / DPI, hgt / DPI), dpi=DPI)
         if figure == "drag":
             ts = h["timeseries"]
             rot = ts["stage"][:] == 4
@@ -56,8 +100,7 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
             ax.set_title(f"{scn['name']}: h/L = {h.attrs.get('depth_over_L', float('nan')):.2f}")
         else:
             groups = sorted(h["analysis"].keys()) if "analysis" in h else []
-            if not groups:
-                raise ConfigError([f"{path!r} has no analysis: run `warpdem analyze {path}` first"])
+            gname = _analysis_group(h, path, analysis)
             if figure == "profiles":
                 fig.clf()
                 a1, a2 = fig.subplots(1, 2, sharey=True)
@@ -74,9 +117,6 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                 a1.set_ylabel("z / L")
                 a1.legend(fontsize=7)
             else:
-                gname = analysis or groups[0]
-                if gname not in h["analysis"]:
-                    raise ConfigError([f"--analysis = {gname!r}: not in the file (have {groups})"])
                 g = h["analysis"][gname]
                 shape = tuple(g.attrs["grid_shape"])
                 pts = g["points"][:].reshape(shape + (3,))
