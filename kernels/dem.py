@@ -158,7 +158,7 @@ def update_mesh_vertices(
 def integrate_begin(
     inv_mass: wp.array(dtype=float),
     inv_inertia: wp.array(dtype=float),
-    gravity: wp.vec3,
+    gravity: wp.array(dtype=wp.vec3),
     damping: float,
     dt: wp.array(dtype=wp.float64),
     x_at_build: wp.array(dtype=wp.vec3d),
@@ -184,9 +184,10 @@ def integrate_begin(
     if im == 0.0:
         return
     h = float(dt[0])
+    g = gravity[0]
     vi = v[i]
     wi = w[i]
-    vi = vi + ((f[i] + f_ext[i]) * im + gravity - damping * vi) * (0.5 * h)
+    vi = vi + ((f[i] + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
     wi = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
     xi = x[i] + wp.vec3d(vi) * wp.float64(h)
     v[i] = vi
@@ -207,7 +208,7 @@ def integrate_begin(
 def integrate_end(
     inv_mass: wp.array(dtype=float),
     inv_inertia: wp.array(dtype=float),
-    gravity: wp.vec3,
+    gravity: wp.array(dtype=wp.vec3),
     damping: float,
     dt: wp.array(dtype=wp.float64),
     f: wp.array(dtype=wp.vec3),
@@ -222,9 +223,10 @@ def integrate_end(
     if im == 0.0:
         return
     h = float(dt[0])
+    g = gravity[0]
     vi = v[i]
     wi = w[i]
-    v[i] = vi + ((f[i] + f_ext[i]) * im + gravity - damping * vi) * (0.5 * h)
+    v[i] = vi + ((f[i] + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
     w[i] = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
 
 

@@ -130,6 +130,17 @@ class MaterialTable:
         self.materials.append(material)
         return len(self.materials) - 1
 
+    def replace(self, name_or_id, material: Material) -> int:
+        """Put `material` (validated) in place of an existing one, keeping its index and pairs."""
+        k = self.index(name_or_id)
+        problems = material.problems()
+        if problems:
+            raise ConfigError(problems)
+        if any(m.name == material.name for i, m in enumerate(self.materials) if i != k):
+            raise ConfigError([f"material '{material.name}' is defined twice"])
+        self.materials[k] = material
+        return k
+
     def index(self, name_or_id) -> int:
         if isinstance(name_or_id, (int, np.integer)):
             if not 0 <= int(name_or_id) < len(self.materials):

@@ -150,7 +150,8 @@ class Model:
         device = wp.get_device(device)
         self.device = device
         self.materials = b.materials
-        self.gravity = wp.vec3(*b.gravity)
+        # a device array, so that a captured graph sees set_gravity (the fill's stiffening ramp)
+        self.gravity = wp.array([wp.vec3(*b.gravity)], dtype=wp.vec3, device=device)
         x = np.concatenate(b._x)
         r = np.concatenate(b._r)
         mat = np.concatenate(b._mat)

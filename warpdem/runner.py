@@ -20,6 +20,7 @@ series of an uninterrupted one bitwise.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -37,14 +38,17 @@ from .model import ModelBuilder
 from .scenario import Scenario
 from .simulation import Simulation, SimulationConfig, subset_state
 
-STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "rotate", "done"]
+STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "stiffen", "rotate", "done"]
+FILL_STAGES = ("pour_below", "place_cylinder", "pour_above", "settle")
+# the time series' stage column (stiffening is part of settling; rotate stays 4)
+ROW_STAGE = {"pour_below": 0, "place_cylinder": 1, "pour_above": 2, "settle": 3, "stiffen": 3, "rotate": 4}
 TIMESERIES = [
     "step", "stage", "time", "turns", "torque_z", "drag_force", "force_x", "force_y", "force_z", "kinetic_energy",
     "contacts", "contacts_particle", "contacts_wall", "contacts_mesh", "floor_load", "wall_load", "wall_torque_z",
     "angular_momentum_z",
 ]
 TIMESERIES_UNITS = {
-    "step": "-", "stage": "index into STAGES", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
+    "step": "-", "stage": "0 pour_below, 1 place_cylinder, 2 pour_above, 3 settle (and stiffen), 4 rotate", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
     "force_y": "N", "force_z": "N", "kinetic_energy": "J", "contacts": "-", "contacts_particle": "-", "contacts_wall": "-",
     "contacts_mesh": "-", "floor_load": "N", "wall_load": "N", "wall_torque_z": "N m", "angular_momentum_z": "kg m2/s",
 }
@@ -128,11 +132,54 @@ class Runner:
                                domain=domain, check_every=self.block)
         self.with_mesh = with_mesh
         self.domain = domain
-        sim = Simulation(b.finalize(self.device), dt=self.der["dt"], config=cfg)
-        mu_pour = self.r["fill"]["mu_during_pour"]
-        if mu_pour is not None and self.meta["stage"] in ("pour_below", "place_cylinder", "pour_above"):
-            sim.set_pair(self.bead, self.bead, mu=mu_pour)
+        self._scale_materials(self._stage_softness())
+        sim = Simulation(b.finalize(self.device), dt=self._stage_dt(), config=cfg)
+        if self._pour_friction():
+            sim.set_pair(self.bead, self.bead, mu=self.r["fill"]["mu_during_pour"])
         return sim
+
+    def _pour_friction(self) -> bool:
+        """Whether bead-bead friction is fill.mu_during_pour now: while pouring, and with a soft
+        fill also while settling soft and ramping gravity (frictionless unloading is elastic;
+        with friction, F_t / F_n of a stuck contact grows as 1/delta while the load drops, and
+        the contacts slip), until the stiffen stage restores it."""
+        if self.r["fill"]["mu_during_pour"] is None:
+            return False
+        stages = ["pour_below", "place_cylinder", "pour_above"]
+        if self.der["fill_stiffness_factor"] != 1.0:
+            stages += ["settle", "stiffen"]
+        return self.meta["stage"] in stages and not self.meta["summary"].get("friction_restored", False)
+
+    def _stage_softness(self) -> float:
+        """Factor on every Young's modulus in the current stage (fill.E_during_fill / beads.E while filling)."""
+        return self.der["fill_stiffness_factor"] if self.meta["stage"] in FILL_STAGES else 1.0
+
+    def _stage_dt(self) -> float:
+        return self.der["dt_fill"] if self.meta["stage"] in FILL_STAGES else self.der["dt"]
+
+    def _scale_materials(self, factor, sim=None):
+        """Set beads, walls and cylinder to their scenario E times `factor` (rigid stays rigid),
+        in the host table and, with `sim`, in its device tables."""
+        for k, key in ((self.bead, "beads"), (self.wall, "walls"), (self.cyl, "cylinder")):
+            E = self.r[key]["E"] * factor
+            if sim is not None:
+                sim.set_material(k, E=E)
+            else:
+                self.mats.replace(k, dataclasses.replace(self.mats.materials[k], E=E))
+
+    def _stiffen_time(self) -> float:
+        """Default gravity-ramp duration [s]: 10 times the time a sound wave takes to cross the
+        bed, c = d sqrt(k_n / m) with the Hertz stiffness k_n of a contact carrying the bottom
+        pressure rho g phi H over d^2 (an order-of-magnitude estimate)."""
+        b = self.r["beads"]
+        H = self.r["container"]["height"]
+        F = b["density"] * 9.81 * self.r["fill"]["packing_fraction"] * H * self.d**2
+        y_eff = b["E"] / (2 * (1 - b["nu"] ** 2))
+        r_eff = 0.25 * self.d
+        delta = (3 * F / (4 * y_eff * math.sqrt(r_eff))) ** (2 / 3)
+        k_n = 2 * y_eff * math.sqrt(r_eff * delta)
+        c = self.d * math.sqrt(k_n / self.der["bead_mass"])
+        return 10 * H / c
 
     def _domain(self, top):
         R = self.der["container_radius"]
@@ -374,7 +421,7 @@ class Runner:
         t0, s0 = self.meta["stage_t0"], self.meta["stage_step0"]
         thr = self.der["settle_ke_per_bead"]
         n = sim.model.particle_count
-        chunk = max(self.every, int(round(0.01 / self.der["dt"] / self.every)) * self.every)
+        chunk = max(self.every, int(round(0.01 / self._stage_dt() / self.every)) * self.every)
         t_wall = time.perf_counter()
         s_wall = sim.step_count
         while True:
@@ -454,7 +501,7 @@ class Runner:
             self.sim = self._make_sim(allx, True, self._domain(float(allx[:, 2].max())))
             self.sim.load_state(st)
             fall = math.sqrt(2 * (float(new[:, 2].max()) - top + self.d) / 9.81) if len(new) else 0.0
-            self.meta["summary"]["pour_above_steps"] = int(round(1.2 * fall / self.der["dt"] / self.every)) * self.every
+            self.meta["summary"]["pour_above_steps"] = int(round(1.2 * fall / self._stage_dt() / self.every)) * self.every
             self.log.info(f"[3 pour_above] {len(new)} beads from up to {float(allx[:, 2].max()):.4g} m")
             self._enter()
         done = self.sim.step_count - self.meta["stage_step0"]
@@ -462,7 +509,8 @@ class Runner:
 
     def _stage_settle(self):
         if not self.meta["entered"]:
-            self.sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])  # friction back after the pour
+            if not self._pour_friction():
+                self.sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])  # friction back after the pour
             self._enter()
         settled = self._settle_until(3, 0.0, "4 settle")
         x = self.sim.positions()
@@ -476,6 +524,47 @@ class Runner:
                      "depth_requested": self.r["stirrer"]["depth"]})
         self.log.info(f"[4 settle] free surface at {zs:.4g} m, packing fraction {phi:.3f} (bulk), {phi_global:.3f} (global), axis depth h = {zs - self.der['axis_height']:.4g} m "
                       f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
+
+    def _stage_stiffen(self):
+        """Soft fill -> target stiffness. Scaling every modulus and gravity by the same factor
+        leaves a static packing in equilibrium (Hertz forces, the tangential springs' forces and
+        the Coulomb limit are all linear in E at fixed overlaps and spring lengths), so E is
+        restored with gravity raised by E / E_during_fill, and gravity is then lowered
+        geometrically to g over fill.stiffen_time, slowly enough for the bed to follow."""
+        soft = self.der["fill_stiffness_factor"]
+        if soft == 1.0:
+            return
+        sim = self.sim
+        g0 = 9.81
+        if not self.meta["entered"]:
+            self._scale_materials(1.0, sim)
+            sim.set_dt(self.der["dt"])
+            sim.set_gravity((0.0, 0.0, -g0 / soft))
+            ramp = self.r["fill"]["stiffen_time"] or self._stiffen_time()
+            self.meta["summary"]["stiffen_steps"] = max(1, int(math.ceil(ramp / self.der["dt"] / self.every))) * self.every
+            self.log.info(f"[5 stiffen] E x {1 / soft:.4g}, gravity {g0 / soft:.4g} -> {g0} m/s2 over {self.meta['summary']['stiffen_steps']} steps "
+                          f"({self.meta['summary']['stiffen_steps'] * self.der['dt']:.3g} s), dt {self.der['dt_fill']:.3g} -> {self.der['dt']:.3g} s")
+            self._enter()
+        n_ramp = self.meta["summary"]["stiffen_steps"]
+        while (done := sim.step_count - self.meta["stage_step0"]) < n_ramp:
+            s_next = min(done + self.every, n_ramp)
+            sim.set_gravity((0.0, 0.0, -g0 * soft ** (-(1.0 - s_next / n_ramp))))
+            self._advance(s_next - done, ROW_STAGE["stiffen"])
+        sim.set_gravity((0.0, 0.0, -g0))
+        if not self.meta["summary"].get("friction_restored", False):
+            sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])
+            self.meta["summary"]["friction_restored"] = True
+            self._checkpoint()
+        settled = self._settle_until(ROW_STAGE["stiffen"], 0.0, "5 stiffen")
+        x = sim.positions()
+        zs = self.free_surface(x)
+        summ = self.meta["summary"]
+        summ.update({"settled": bool(settled), "free_surface_height_soft": summ["free_surface_height"], "free_surface_height": zs,
+                     "packing_fraction_soft": summ["packing_fraction"], "packing_fraction": self.packing_fraction(x, zs),
+                     "packing_fraction_global": self.global_packing_fraction(len(x), zs),
+                     "depth": zs - self.der["axis_height"], "depth_over_L": (zs - self.der["axis_height"]) / self.r["stirrer"]["length"]})
+        self.log.info(f"[5 stiffen] free surface {summ['free_surface_height_soft']:.5g} -> {zs:.5g} m, packing fraction "
+                      f"{summ['packing_fraction_soft']:.4f} -> {summ['packing_fraction']:.4f}, h/L = {summ['depth_over_L']:.3f}")
 
     def _stage_rotate(self):
         sim = self.sim

@@ -86,6 +86,11 @@ SCHEMA = {
         "lattice_spacing": Key(float, 1.2, 1.05, 3.0, unit="d", doc="spacing of the insertion lattice"),
         "jitter": Key(float, 0.02, 0.0, 0.02, unit="d", doc="random displacement of inserted beads (keeps spacing - 2 jitter > 1)"),
         "mu_during_pour": Key(float, None, 0.0, 10.0, nullable=True, doc="bead-bead friction while pouring (stages 1-3; e.g. 0 for a dense bed), restored before settling (default: beads.mu)"),
+        "E_during_fill": Key(float, None, RANGES["E"][0], RANGES["E"][1], unit="Pa", nullable=True,
+                             doc="softer beads for stages 1-4 (all moduli scaled by E_during_fill / beads.E, dt by the square root of its inverse), "
+                                 "then the stiffen stage restores E with gravity raised by the same factor, an exact static equivalent, and lowers it to g"),
+        "stiffen_time": Key(float, None, 0.0, 1e3, lo_open=True, unit="s", nullable=True,
+                            doc="duration of the gravity ramp of the stiffen stage (default 10 sound-crossing times of the bed, estimated from the bottom pressure)"),
     },
     "settle": {
         "ke_per_bead": Key(float, None, 0.0, 1.0, lo_open=True, unit="J", nullable=True, doc="settled when the mean kinetic energy per bead falls below this (default 1e-6 m g d)"),
@@ -290,8 +295,12 @@ class Scenario:
         stationary = r["output"]["stationary_turns"] or min(5.0, 0.5 * turns)
         if stationary > turns:
             problems.append(f"output.stationary_turns = {stationary!r}: cannot exceed stirrer.turns = {turns!r}")
+        e_fill = fill["E_during_fill"]
+        if e_fill is not None and e_fill > b["E"]:
+            problems.append(f"fill.E_during_fill = {e_fill!r}: must not exceed beads.E = {b['E']!r} Pa (it softens the fill)")
+        soft = (e_fill / b["E"]) if e_fill is not None else 1.0
         r["derived"] = {
-            "dt": dt, "rayleigh_time": t_r, "container_radius": R_c, "axis_height": z_axis, "bead_count": count,
+            "dt": dt, "fill_stiffness_factor": soft, "dt_fill": dt / math.sqrt(soft), "rayleigh_time": t_r, "container_radius": R_c, "axis_height": z_axis, "bead_count": count,
             "beads_below_cylinder": min(below, count), "bead_mass": m, "settle_ke_per_bead": ke, "omega": 2 * math.pi * st["rate"],
             "stationary_turns": stationary, "E_star": b["E"] / (b["density"] * 9.81 * d), "beta": beta_from_restitution(b["e"]),
             "drag_scale_grain": b["density"] * 9.81 * L**2 * D,

@@ -15,6 +15,7 @@ Nothing in a step allocates or reads device memory from the host; on CUDA a bloc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 
@@ -487,6 +488,32 @@ class Simulation:
         for k in ("y_eff", "g_eff", "beta", "mu"):
             getattr(self.model.pairs, k).assign(t[k])
 
+    def set_material(self, index, E: float | None = None, nu: float | None = None):
+        """Change a material's Young's modulus E [Pa] and/or Poisson ratio nu [-] during a run
+        (contact history is kept: springs are displacements [m]). The time step is not changed:
+        stiffening beads may need a smaller dt (`set_dt`, see materials.rayleigh_time)."""
+        mats = self.model.materials
+        k = mats.index(index)
+        old = mats.materials[k]
+        if old.density is not None and E == math.inf:
+            raise ConfigError([f"material '{old.name}' E = inf: only walls and meshes can be rigid"])
+        mats.replace(k, dataclasses.replace(old, E=old.E if E is None else float(E), nu=old.nu if nu is None else float(nu)))
+        t = mats.tables()
+        for key in ("y_eff", "g_eff", "beta", "mu"):
+            getattr(self.model.pairs, key).assign(t[key])
+
+    def set_gravity(self, g):
+        """Set the gravitational acceleration vector [m/s2]; takes effect at the next step."""
+        g = np.asarray(g, dtype=np.float64).reshape(-1)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ConfigError([f"gravity = {g.tolist()!r}: must be 3 finite numbers [m/s2]"])
+        self.model.gravity.assign(np.asarray([g], dtype=np.float32))
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """The gravitational acceleration vector [m/s2]."""
+        return self.model.gravity.numpy()[0].astype(np.float64)
+
     def set_mesh_motion(self, mesh: int, omega: float | None = None, velocity=None):
         """Set a mesh's angular velocity [rad/s] about its axis and/or its velocity [m/s]."""
         if not 0 <= mesh < self.model.mesh_count:
@@ -537,7 +564,8 @@ class Simulation:
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
         arrays.update({f"contacts.{k}": v for k, v in vars(c).items() if isinstance(v, wp.array) and not k.startswith(("stash", "scratch"))})
-        for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity"):
+        for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity",
+                  "gravity"):
             arrays[f"model.{k}"] = getattr(m, k)
         for k in ("dt", "flags", "rebuild_count", "sort_reverse", "x_at_build", "vertex_world", "vertex_at_build"):
             arrays[f"sim.{k}"] = getattr(self, k)
