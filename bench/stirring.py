@@ -1,0 +1,239 @@
+"""Speed of the stirring stage: the paper's geometry at several sizes, timed on one device.
+
+For each size N the paper's set-up (d = 1.5 mm glass, container 50 d x 130 d, stirrer
+L = 20 d, L/D = 6, h/L = 3.9, 832 triangles, 0.5 turn/s) is scaled by (N / N_paper)^(1/3)
+in every length except d, filled by the scenario runner with soft beads (fill.E_during_fill,
+large dt, frictionless pour) and stiffened to the target E (the runner's stiffen stage), or
+loaded from --cache. The stirrer is started, --skip steps are run, and --steps stirring
+steps are timed (captured graphs of --check-every steps on CUDA, timed with device events).
+
+    python bench/stirring.py --device cuda:0 --beads 50000,350000,1000000 --naive .devwarp/naive_step.py
+    python bench/stirring.py --device cpu --beads 2000,10000 --steps 2000 --skip 200
+
+Printed: beads, contacts and neighbours per bead, rebuilds per 1000 steps, us per step,
+particle-steps/s, memory held by the simulation's arrays, the split of a step between kernel
+groups, the bytes a step must move per bead (from the arrays each kernel reads and writes)
+and the bandwidth this implies against a measured device-to-device copy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import warp as wp
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from warpdem.runner import Log, Runner  # noqa: E402
+from warpdem.scenario import Scenario  # noqa: E402
+
+PAPER = dict(d=1.5e-3, diameter=0.075, height=0.195, length=0.030, stirrer_d=0.005, depth=0.117, phi=0.63)
+
+
+def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
+    """The paper's geometry scaled so that the fill holds about n beads."""
+    p = PAPER
+    v_bead = math.pi * p["d"] ** 3 / 6
+    n_paper = p["phi"] * math.pi * (0.5 * p["diameter"]) ** 2 * p["height"] / v_bead
+    s = (n / n_paper) ** (1 / 3)
+    return {
+        "name": f"bench_{n}", "seed": seed,
+        "beads": {"d": p["d"], "density": 2500.0, "E": E, "nu": 0.45, "e": 0.6, "mu": 0.5},
+        "container": {"diameter": p["diameter"] * s, "height": p["height"] * s},
+        "stirrer": {"length": p["length"] * s, "diameter": p["stirrer_d"] * s, "facets": 32, "segments": 12,
+                    "depth": p["depth"] * s, "rate": 0.5, "turns": 20.0},
+        "fill": {"count": int(n), "packing_fraction": p["phi"], "mu_during_pour": 0.0, "E_during_fill": E_fill},
+        "settle": {"max_time": 0.1},
+        "output": {"timeseries_every": 1000, "snapshot_every_turns": 0.0, "checkpoint_every_seconds": 1e6, "progress_every_seconds": 20.0},
+        "engine": {"check_every": 1000},
+    }
+
+
+def settled_runner(n, E, E_fill, device, cache, workdir):
+    """A Runner whose sim holds the settled, stiffened packing (from the cache when there)."""
+    data = paper_scenario(n, E, E_fill)
+    path = os.path.join(workdir, f"bench_{n}.yaml")
+    with open(path, "w") as fh:
+        json.dump(data, fh)  # JSON is YAML
+    run = Runner(Scenario.from_yaml(path), os.path.join(workdir, f"bench_{n}.h5"), device=device, log=Log(20.0))
+    key = os.path.join(cache, f"packing_{n}_E{E:.3g}_Ef{E_fill:.3g}.npz") if cache else None
+    t0 = time.perf_counter()
+    if key and os.path.exists(key):
+        with np.load(key) as z:
+            st = {k: z[k] for k in z.files}
+        run.meta["stage"] = "rotate"
+        run.sim = run._make_sim(st["particle_x"], True, run._domain(float(st["particle_x"][:, 2].max())))
+        run.sim.load_state(st)
+        how = f"loaded {key}"
+    else:
+        run._write_header()
+        for stage in ("pour_below", "place_cylinder", "pour_above", "settle", "stiffen"):
+            run.meta.update(stage=stage, entered=False)
+            getattr(run, "_stage_" + stage)()
+        run.meta.update(stage="rotate", entered=False)
+        how = f"filled and stiffened in {time.perf_counter() - t0:.0f} s"
+        if key:
+            os.makedirs(cache, exist_ok=True)
+            np.savez(key, **run.sim.get_state())
+    return run, how
+
+
+class Clock:
+    """Device-event timer on CUDA, host clock (after a synchronise) on the CPU."""
+
+    def __init__(self, device):
+        self.device = wp.get_device(device)
+
+    def __enter__(self):
+        if self.device.is_cuda:
+            self.a, self.b = wp.Event(self.device, enable_timing=True), wp.Event(self.device, enable_timing=True)
+            wp.record_event(self.a)
+        else:
+            self.t = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        if self.device.is_cuda:
+            wp.record_event(self.b)
+            wp.synchronize_event(self.b)
+            self.seconds = wp.get_event_elapsed_time(self.a, self.b) * 1e-3
+        else:
+            self.seconds = time.perf_counter() - self.t
+
+
+def kernel_split(sim, reps):
+    """Seconds per launch of each kernel group, measured alone on the current state, which is
+    restored afterwards (the force kernels advance the springs)."""
+    saved = sim.exact_state()
+    groups = {
+        "integration": ["clock", "vertices", "begin", "end"],
+        "particle contacts": ["pforces"],
+        "mesh contacts": ["mforces"],
+    }
+    out = {}
+    for g, names in groups.items():
+        with Clock(sim.device) as c:
+            for _ in range(reps):
+                for nm in names:
+                    sim._launch(nm)
+        out[g] = c.seconds / reps
+    r = max(1, reps // 10)
+    with Clock(sim.device) as c:
+        for _ in range(r):
+            sim._rebuild()
+    out["rebuild (per rebuild)"] = c.seconds / r
+    sim.restore_exact_state(saved)
+    return out
+
+
+def bytes_per_bead_step(sim):
+    """Bytes a step must move per bead: every per-bead array each kernel reads or writes once,
+    plus the neighbour slots in use (index + spring read and written) and the wall springs;
+    neighbours' positions and velocities are assumed to come from cache."""
+    nbr = float(sim.contacts.nbr_count.numpy().mean())
+    walls = sim.model.wall_count
+    begin = (4 + 4) + 3 * 12 + (24 + 12 + 12) * 2 + 24  # inv m, inv I; f t f_ext; x v w in+out; x_at_build
+    pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * 24 + 12 + 12  # radius mat id inv m; x v w; count; wall springs; f t
+    pairs = nbr * (4 + 24)  # neighbour index; spring in + out
+    end = (4 + 4) + 3 * 12 + (12 + 12) * 2
+    return begin + pforces + pairs + end, nbr
+
+
+def array_bytes(sim):
+    """Bytes held by the simulation's device arrays (model, state, contacts, buffers)."""
+    seen, total = set(), 0
+    for obj in (sim, sim.model, sim.state, sim.contacts, sim.model.pairs):
+        for v in vars(obj).values():
+            arrs = [v] if isinstance(v, wp.array) else []
+            if isinstance(v, dict):
+                arrs = [a for a in v.values() if isinstance(a, wp.array)]
+            for a in arrs:
+                if a.ptr not in seen and a.ptr is not None:
+                    seen.add(a.ptr)
+                    total += a.capacity
+    return total
+
+
+def copy_bandwidth(device, nbytes=1 << 30, reps=10):
+    """Device-to-device copy bandwidth [B/s] (read + write counted)."""
+    a = wp.zeros(nbytes // 4, dtype=wp.float32, device=device)
+    b = wp.zeros_like(a)
+    wp.copy(b, a)
+    with Clock(device) as c:
+        for _ in range(reps):
+            wp.copy(b, a)
+    return 2 * nbytes * reps / c.seconds
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--beads", default="50000,350000,1000000")
+    ap.add_argument("--steps", type=int, default=10000, help="timed stirring steps")
+    ap.add_argument("--skip", type=int, default=3000, help="stirring steps before timing")
+    ap.add_argument("--E", type=float, default=1.5e9, help="Young's modulus of the timed run [Pa]")
+    ap.add_argument("--E-fill", type=float, default=2e7, help="Young's modulus of the fill [Pa]")
+    ap.add_argument("--cache", default=None, help="directory of settled packings (reused when present)")
+    ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
+    ap.add_argument("--split-reps", type=int, default=200)
+    ap.add_argument("--json", default=None, help="also write the table as JSON here")
+    args = ap.parse_args()
+    wp.config.quiet = True
+    wp.init()
+    dev = wp.get_device(args.device)
+    workdir = tempfile.mkdtemp(prefix="warpdem-bench-")
+    bw = copy_bandwidth(dev, nbytes=(1 << 30) if dev.is_cuda else (1 << 26), reps=10 if dev.is_cuda else 3)
+    rows = []
+    for n in (int(s) for s in args.beads.split(",")):
+        run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
+        sim = run.sim
+        n_real = sim.model.particle_count
+        print(f"[{n_real} beads] {how}; dt = {sim.dt.numpy()[0]:.3g} s", flush=True)
+        sim.set_mesh_motion(0, omega=run.der["omega"])
+        sim.run(args.skip)
+        wp.synchronize_device(dev)
+        r0 = sim.rebuilds
+        with Clock(dev) as c:
+            sim.run(args.steps)
+        el = c.seconds
+        dg = sim.diagnostics()
+        split = kernel_split(sim, args.split_reps)
+        bpb, nbr = bytes_per_bead_step(sim)
+        ps = n_real * args.steps / el
+        rb = 1000 * (sim.rebuilds - r0) / args.steps
+        rows.append({"beads": n_real, "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
+                     "neighbours_per_bead": nbr, "rebuilds_per_1000": rb, "us_per_step": el / args.steps * 1e6,
+                     "particle_steps_per_s": ps, "memory_MiB": array_bytes(sim) / 2**20, "bytes_per_bead_step": bpb,
+                     "implied_bandwidth": bpb * ps, "split_us": {k: v * 1e6 for k, v in split.items()},
+                     "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5, "drag_N": 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.r["stirrer"]["length"]})
+        print(f"[{n_real} beads] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step", flush=True)
+    print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
+    print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
+    print(f"{'beads':>9} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
+    for r in rows:
+        print(f"{r['beads']:>9} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
+              f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} {r['implied_bandwidth'] / 1e9:>6.0f} "
+              f"{r['implied_bandwidth'] / bw:>7.1%}")
+    print("\nkernel split (us per launch; rebuild per rebuild, times rebuilds per step in the share):")
+    for r in rows:
+        s = r["split_us"]
+        per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
+        print(f"{r['beads']:>9}: {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
+    if args.naive:
+        print("\nnaive step (../shared/bench/naive_step.py), same call:", flush=True)
+        subprocess.run([sys.executable, args.naive, *[f"{r['beads']}:{max(1000, args.steps // 2)}" for r in rows]], check=False)
+
+
+if __name__ == "__main__":
+    main()
