@@ -76,6 +76,10 @@ def settled_runner(n, E, E_fill, device, cache, workdir):
         run._write_header()
         for stage in ("pour_below", "place_cylinder", "pour_above", "settle", "stiffen"):
             run.meta.update(stage=stage, entered=False)
+            if stage == "stiffen":
+                # the bench times stirring steps: after the gravity ramp it does not wait for the
+                # kinetic-energy target (up to settle.max_time of stiff steps); --skip steps follow
+                run._settle_until = lambda *a, **k: False
             getattr(run, "_stage_" + stage)()
         run.meta.update(stage="rotate", entered=False)
         how = f"filled and stiffened in {time.perf_counter() - t0:.0f} s"
