@@ -139,16 +139,13 @@ class Runner:
         return sim
 
     def _pour_friction(self) -> bool:
-        """Whether bead-bead friction is fill.mu_during_pour now: while pouring, and with a soft
-        fill also while settling soft and ramping gravity (frictionless unloading is elastic;
-        with friction, F_t / F_n of a stuck contact grows as 1/delta while the load drops, and
-        the contacts slip), until the stiffen stage restores it."""
+        """Whether bead-bead friction is fill.mu_during_pour now (stages 1-3). With a soft fill,
+        friction is back for the soft settle and the gravity ramp: a frictionless bed never
+        comes to rest (measured: KE/bead still 5e-10 J after 0.4 s, scenarios/small/tiny.yaml),
+        and ramping it gave a larger change of the packing than ramping the frictional one."""
         if self.r["fill"]["mu_during_pour"] is None:
             return False
-        stages = ["pour_below", "place_cylinder", "pour_above"]
-        if self.der["fill_stiffness_factor"] != 1.0:
-            stages += ["settle", "stiffen"]
-        return self.meta["stage"] in stages and not self.meta["summary"].get("friction_restored", False)
+        return self.meta["stage"] in ("pour_below", "place_cylinder", "pour_above")
 
     def _stage_softness(self) -> float:
         """Factor on every Young's modulus in the current stage (fill.E_during_fill / beads.E while filling)."""
@@ -551,10 +548,6 @@ class Runner:
             sim.set_gravity((0.0, 0.0, -g0 * soft ** (-(1.0 - s_next / n_ramp))))
             self._advance(s_next - done, ROW_STAGE["stiffen"])
         sim.set_gravity((0.0, 0.0, -g0))
-        if not self.meta["summary"].get("friction_restored", False):
-            sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])
-            self.meta["summary"]["friction_restored"] = True
-            self._checkpoint()
         settled = self._settle_until(ROW_STAGE["stiffen"], 0.0, "5 stiffen")
         x = sim.positions()
         zs = self.free_surface(x)
