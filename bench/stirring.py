@@ -194,8 +194,13 @@ def main():
     dev = wp.get_device(args.device)
     workdir = tempfile.mkdtemp(prefix="warpdem-bench-")
     bw = copy_bandwidth(dev, nbytes=(1 << 30) if dev.is_cuda else (1 << 26), reps=10 if dev.is_cuda else 3)
+    sizes = [int(s) for s in args.beads.split(",")]
+    if args.naive:
+        # first, so that a size cut off by a time limit still has its baseline
+        print("naive step (../shared/bench/naive_step.py), same call:", flush=True)
+        subprocess.run([sys.executable, args.naive, *[f"{n}:{max(1000, args.steps // 5)}" for n in sizes]], check=False)
     rows = []
-    for n in (int(s) for s in args.beads.split(",")):
+    for n in sizes:
         run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
         sim = run.sim
         n_real = sim.model.particle_count
@@ -217,7 +222,11 @@ def main():
                      "particle_steps_per_s": ps, "memory_MiB": array_bytes(sim) / 2**20, "bytes_per_bead_step": bpb,
                      "implied_bandwidth": bpb * ps, "split_us": {k: v * 1e6 for k, v in split.items()},
                      "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5, "drag_N": 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.r["stirrer"]["length"]})
-        print(f"[{n_real} beads] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step", flush=True)
+        print(f"[{n_real} beads] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step; split (us): "
+              + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()), flush=True)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
     print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
     print(f"{'beads':>9} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
@@ -231,12 +240,6 @@ def main():
         per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
         parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
         print(f"{r['beads']:>9}: {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
-    if args.naive:
-        print("\nnaive step (../shared/bench/naive_step.py), same call:", flush=True)
-        subprocess.run([sys.executable, args.naive, *[f"{r['beads']}:{max(1000, args.steps // 2)}" for r in rows]], check=False)
 
 
 if __name__ == "__main__":
