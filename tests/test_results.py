@@ -1,0 +1,328 @@
+"""warpdem.results on a synthetic run file with the runner's own layout: the header, time
+series and drag summaries are written by the runner's methods (Runner._write_header, _flush,
+_summarise) from made-up rows, the snapshots by hand as docs/scenarios.md describes them, and
+the analysis by analysis.analyze."""
+
+import json
+import math
+import os
+
+import h5py
+import numpy as np
+import pytest
+
+from warpdem import results
+from warpdem.errors import ConfigError
+from warpdem.runner import ROW_STAGE, TIMESERIES, Runner, info, open_output
+from warpdem.scenario import Scenario
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")  # 1.5 turns, stationary_turns 0.75
+
+
+def _drag(t):
+    # higher in the first half turn, a half-turn oscillation, and noise: something to average
+    rng = np.random.default_rng(7)
+    return 0.2 + 0.1 * (t <= 0.5) + 0.02 * np.sin(4 * math.pi * t) + 0.01 * rng.standard_normal(len(t))
+
+
+def _snapshot(g, turns, x, r, runner):
+    angle = 2 * math.pi * turns
+    g.attrs.update(time=0.6 + turns, step=int(1000 * turns), turns=turns, mesh_angle=angle)
+    g.create_dataset("positions", data=x)
+    g.create_dataset("velocities", data=np.zeros_like(x, dtype=np.float32))
+    g.create_dataset("angular_velocities", data=np.zeros_like(x, dtype=np.float32))
+    g.create_dataset("radius", data=np.full(len(x), r, dtype=np.float32))
+    c, s = math.cos(angle), math.sin(angle)
+    za = runner.der["axis_height"]
+    v = (runner.stirrer.vertices - [0, 0, za]) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + [0, 0, za]
+    g.create_dataset("stirrer_vertices", data=v)
+    g.create_dataset("stirrer_triangles", data=runner.stirrer.triangles)
+    # vertical neighbours of a column lattice press on each other with the weight above
+    # (compressive: the force on i from j points along x_i - x_j); the bottom row on the floor
+    order = np.lexsort((x[:, 2], x[:, 1], x[:, 0]))
+    ii, jj = [], []
+    for a, b in zip(order[:-1], order[1:]):
+        if np.allclose(x[a, :2], x[b, :2]):
+            ii.append(b)
+            jj.append(a)
+    ii, jj = np.array(ii), np.array(jj)
+    branch = x[ii] - x[jj]
+    top = x[:, 2].max()
+    force = np.column_stack([np.zeros((len(ii), 2)), 1e-4 * (top - x[jj, 2]) / (2 * r) + 1e-5])
+    bottom = np.nonzero(x[:, 2] == x[:, 2].min())[0]
+    cg = g.create_group("contacts")
+    cg.create_dataset("kind", data=np.r_[np.zeros(len(ii)), np.ones(len(bottom))].astype(np.int32))
+    cg.create_dataset("id_i", data=np.r_[ii, bottom].astype(np.int64))
+    cg.create_dataset("id_j", data=np.r_[jj, np.zeros(len(bottom))].astype(np.int64))
+    cg.create_dataset("force", data=np.vstack([force, np.tile([0, 0, 1e-3], (len(bottom), 1))]).astype(np.float32))
+    cg.create_dataset("branch", data=np.vstack([branch, np.tile([0, 0, r], (len(bottom), 1))]).astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("results")
+    out = str(tmp / "synthetic.h5")
+    scn = Scenario.from_yaml(TINY)
+    r = Runner(scn, out, device="cpu")
+    # time series: pre-rotation rows (stages 0-3, turns 0), then the rotation, as the runner writes them
+    pre = 40
+    t = np.r_[np.zeros(pre), np.arange(300) * 0.005 + 0.0025]  # rows off the bin edges
+    stage = np.r_[np.repeat([0, 2, 3], [20, 10, 10]), np.full(300, 4)]
+    drag = np.where(stage == 4, _drag(t), 0.0)
+    L = scn.resolved["stirrer"]["length"]
+    cols = {"step": np.arange(len(t)) * 100, "stage": stage, "time": np.arange(len(t)) * 1e-3, "turns": t, "torque_z": drag * L / 4,
+            "drag_force": drag}
+    for k in TIMESERIES:
+        r.rows[k] = list(cols.get(k, np.linspace(0.0, 1.0, len(t))))
+    r.rows["contacts"] = [int(v) for v in np.arange(len(t))]
+    r.meta["summary"].update(bead_count=200, packing_fraction=float("nan"), packing_fraction_global=0.58, free_surface_height=0.021,
+                             depth=0.011, depth_over_L=0.011 / L, settled=True)
+    r._write_header()
+    r._summarise()
+    r._flush(status="complete")
+    # four snapshots at turns 0, 0.5, 1.0, 1.5 with a lattice of beads and their contacts
+    d = scn.resolved["beads"]["d"]
+    g = np.stack(np.meshgrid(np.arange(-5, 6), np.arange(-5, 6), np.arange(9), indexing="ij"), -1).reshape(-1, 3) * d + [0, 0, 0.5 * d]
+    g = g[np.hypot(g[:, 0], g[:, 1]) < 0.012]
+    with h5py.File(out, "a") as h:
+        for k, turns in enumerate((0.0, 0.5006, 1.0004, 1.4998)):
+            _snapshot(h["snapshots"].create_group(str(k)), turns, g.astype(np.float64), 0.5 * d, r)
+    from warpdem.analysis import analyze
+
+    for w in ("first-half-turn", "stationary"):
+        analyze(out, window=w, grid_shape=(6, 6, 10), log=lambda *a: None, vti=False)
+    return {"path": out, "tmp": tmp, "scn": scn.resolved}
+
+
+def _with_known_stress(src, dst):
+    """A copy of `src` with analysis/known_rotating: a stress field known in closed form."""
+    import shutil
+
+    shutil.copy(src, dst)
+    with h5py.File(dst, "a") as h:
+        a = h["analysis/stationary_rotating"]
+        s = h.create_group("analysis/known_rotating")
+        for k, v in a.attrs.items():
+            s.attrs[k] = v
+        pts = a["points"][:]
+        n = len(pts)
+        stress = np.zeros((n, 3, 3))
+        stress[:, 0, 0] = 1.0 + pts[:, 1] * 100  # varies with y: the interpolation between planes shows
+        stress[:, 2, 2] = 3.0
+        stress[:, 0, 2] = stress[:, 2, 0] = 1.0
+        s.create_dataset("points", data=pts)
+        s.create_dataset("stress", data=stress)
+        s.create_dataset("pressure", data=np.trace(stress, axis1=1, axis2=2) / 3)
+        s.create_dataset("volume_fraction", data=np.full(n, 0.6))
+        s.create_dataset("valid", data=np.ones(n, dtype=bool))
+    return dst
+
+
+def test_rotation_stage_matches_the_runner():
+    assert results.ROTATE_ROW_STAGE == ROW_STAGE["rotate"]
+
+
+def test_reduce_keeps_attributes_timeseries_analysis_bitwise_and_drops_snapshots(run_file):
+    src = run_file["path"]
+    red = str(run_file["tmp"] / "reduced.h5")
+    rep = results.reduce(src, red)
+    assert rep["snapshots_dropped"] == 4 and rep["bytes_out"] < rep["bytes_in"] / 2
+    with h5py.File(src) as a, h5py.File(red) as b:
+        for k, v in a.attrs.items():
+            assert k in b.attrs, k
+            if isinstance(v, (float, np.floating)) and math.isnan(v):
+                assert math.isnan(b.attrs[k]), k
+            else:
+                assert b.attrs[k] == v, k
+        assert b.attrs["reduced_from"] == "synthetic.h5"
+        assert dict(a["timeseries"].attrs) == dict(b["timeseries"].attrs)
+        assert sorted(a["timeseries"]) == sorted(b["timeseries"]) == sorted(TIMESERIES)
+        for k in TIMESERIES:
+            x, y = a["timeseries"][k][()], b["timeseries"][k][()]
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), k
+
+        def walk(g, prefix=""):
+            for k, v in g.items():
+                if isinstance(v, h5py.Group):
+                    yield from walk(v, f"{prefix}{k}/")
+                else:
+                    yield f"{prefix}{k}", v
+
+        ga, gb = dict(walk(a["analysis"])), dict(walk(b["analysis"]))
+        assert sorted(ga) == sorted(gb) and "stationary_rotating/axis_profile/pressure" in ga
+        for k in ga:
+            assert ga[k].dtype == gb[k].dtype and ga[k][()].tobytes() == gb[k][()].tobytes(), k
+        for name in a["analysis"]:
+            assert dict(a["analysis"][name].attrs).keys() == dict(b["analysis"][name].attrs).keys()
+        assert len(b["snapshots"]) == 0 and b["snapshots"].attrs["dropped"] == 4
+        np.testing.assert_allclose(b["snapshots"].attrs["dropped_turns"], [0.0, 0.5006, 1.0004, 1.4998])
+    # still a warpdem output for open_output, info and the rest of this module
+    with open_output(red) as h:
+        assert h.attrs["status"] == "complete"
+    text = info(red)
+    assert "snapshots: 0" in text and "drag_stationary" in text
+    assert results.drag_table([red])[0]["drag_stationary"] == results.drag_table([src])[0]["drag_stationary"]
+    np.testing.assert_array_equal(results.axis_profile(red)["pressure"], results.axis_profile(src)["pressure"])
+    with pytest.raises(ConfigError, match="has no snapshots"):
+        from warpdem.analysis import analyze
+
+        analyze(red, vti=False, log=lambda *a: None)
+    with pytest.raises(ConfigError, match="run file itself"):
+        results.reduce(red, red)
+
+
+def test_reduced_file_feeds_the_plots(run_file, tmp_path):
+    pytest.importorskip("matplotlib")
+    from warpdem.plots import plot
+
+    red = str(tmp_path / "r.h5")
+    results.reduce(run_file["path"], red)
+    for fig in ("drag", "profiles", "pressure-map", "ellipses"):
+        png = tmp_path / f"{fig}.png"
+        plot(red, fig, analysis="stationary_rotating", output=str(png))
+        assert png.stat().st_size > 1000
+
+
+def test_drag_table_against_the_time_series(run_file):
+    path = run_file["path"]
+    (row,) = results.drag_table([path])
+    r = run_file["scn"]
+    with h5py.File(path) as h:
+        ts = h["timeseries"]
+        rot = ts["stage"][:] == 4
+        t, f = ts["turns"][:][rot], ts["drag_force"][:][rot]
+    L, D, rho, d = r["stirrer"]["length"], r["stirrer"]["diameter"], r["beads"]["density"], r["beads"]["d"]
+    scale = rho * 9.81 * L**2 * D
+    first = f[(t > 0) & (t <= 0.5)]
+    stat_sel = t > 1.5 - 0.75
+    assert row["drag_first_half_turn"] == pytest.approx(first.mean(), rel=1e-12)
+    assert row["drag_stationary"] == pytest.approx(f[stat_sel].mean(), rel=1e-12)
+    assert row["drag_first_half_turn_dimensionless"] == pytest.approx(first.mean() / scale, rel=1e-12)
+    assert row["drag_stationary_dimensionless"] == pytest.approx(f[stat_sel].mean() / scale, rel=1e-12)
+    assert row["drag_stationary_dimensionless_bulk"] == pytest.approx(f[stat_sel].mean() / (scale * 0.58), rel=1e-12)
+    assert row["E_star"] == pytest.approx(r["beads"]["E"] / (rho * 9.81 * d), rel=1e-12)
+    assert row["h_over_L"] == pytest.approx(0.011 / L) and row["depth_requested_over_L"] == pytest.approx(0.010 / L)
+    # the runner's spread: standard error over whole turns (turns 0 and 1 in (0.75, 1.5])
+    per_turn = [f[stat_sel & (np.floor(t) == k)].mean() for k in (0, 1)]
+    assert row["drag_stationary_spread"] == pytest.approx(np.std(per_turn) / math.sqrt(2), rel=1e-12)
+    # a stationary window shorter than a turn (0.75): standard deviation over its six eighth turns
+    eighths = [f[(t > lo) & (t <= lo + 0.125)].mean() for lo in 0.75 + np.arange(6) * 0.125]
+    assert row["drag_stationary_std_bin"] == 0.125
+    assert row["drag_stationary_std"] == pytest.approx(np.std(eighths), rel=1e-12)
+    eighths = [f[(t > lo) & (t <= lo + 0.125)].mean() for lo in np.arange(4) * 0.125]
+    assert row["drag_first_half_turn_std_bin"] == 0.125
+    assert row["drag_first_half_turn_std"] == pytest.approx(np.std(eighths), rel=1e-12)
+    assert row["drag_first_half_turn_std_dimensionless"] == pytest.approx(np.std(eighths) / scale, rel=1e-12)
+    assert row["name"] == "tiny" and row["status"] == "complete" and row["bead_count"] == 200
+    text = results.format_table([row])
+    assert "tiny" in text.splitlines()[1]
+
+
+def test_stationary_std_over_half_turns_for_a_window_of_a_turn(run_file, tmp_path):
+    # the same rows with stationary_turns = 1: half turns (0.5, 1.0] and (1.0, 1.5]
+    import shutil
+
+    path = str(tmp_path / "one_turn.h5")
+    shutil.copy(run_file["path"], path)
+    with h5py.File(path, "a") as h:
+        scn = json.loads(h.attrs["scenario"])
+        scn["derived"]["stationary_turns"] = 1.0
+        h.attrs["scenario"] = json.dumps(scn)
+        ts = h["timeseries"]
+        rot = ts["stage"][:] == 4
+        t, f = ts["turns"][:][rot], ts["drag_force"][:][rot]
+    (row,) = results.drag_table([path])
+    halves = [f[(t > lo) & (t <= lo + 0.5)].mean() for lo in (0.5, 1.0)]
+    assert row["drag_stationary_std_bin"] == 0.5
+    assert row["drag_stationary_std"] == pytest.approx(np.std(halves), rel=1e-12)
+
+
+def test_drag_vs_turns(run_file):
+    c = results.drag_vs_turns(run_file["path"])
+    assert len(c["turns"]) == 300 and c["turns"][0] > 0 and c["turns"][-1] == pytest.approx(1.4975)
+    np.testing.assert_allclose(c["drag_dimensionless"] * c["scale"], c["drag"], rtol=1e-15)
+    centres, means = results.binned(c["turns"], c["drag"], 0.5)
+    np.testing.assert_allclose(centres, [0.25, 0.75, 1.25])
+    assert means[0] > means[1]  # the synthetic first half turn is higher
+
+
+def test_series_selection():
+    def row(E, h, hm=None):
+        return {"E": E, "depth_requested_over_L": h, "h_over_L": hm if hm is not None else h + 0.05}
+
+    rows = [row(5e6, 1.0), row(5e6, 3.0), row(1.5e9, 2.0), row(1.5e9, 1.0, 1.1), row(5e7, 3.7), row(1.5e9, 3.7), row(5e6, 3.7)]
+    s = results.depth_series(rows)
+    assert sorted(s) == [5e6, 1.5e9]
+    assert [r["depth_requested_over_L"] for r in s[1.5e9]] == [1.0, 2.0, 3.7]
+    h, rs = results.stiffness_series(rows)
+    assert h == 3.7 and [r["E"] for r in rs] == [5e6, 5e7, 1.5e9]
+    assert results.stiffness_series(rows[:2]) == (pytest.approx(float("nan"), nan_ok=True), [])
+
+
+def test_axis_profile_cut_and_ellipses(run_file, tmp_path):
+    path = _with_known_stress(run_file["path"], str(tmp_path / "known.h5"))
+    r = run_file["scn"]
+    L = r["stirrer"]["length"]
+    p = results.axis_profile(path, results.STATIONARY)
+    assert p["valid"].any() and np.all(p["pressure"][p["valid"]] >= 0)
+    np.testing.assert_allclose(p["pressure_dimensionless"], p["pressure"] / (r["beads"]["density"] * 9.81 * L))
+    assert p["axis_over_L"] == pytest.approx(r["derived"]["axis_height"] / L)
+    with pytest.raises(ConfigError, match="no analysis/nothing"):
+        results.axis_profile(path, "nothing")
+    # a 6 x 6 x 10 grid: y = 0 lies halfway between the planes j = 2 and 3
+    with h5py.File(path) as h:
+        g = h["analysis/known_rotating"]
+        pts = g["points"][:].reshape(6, 6, 10, 3)
+        S = g["stress"][:].reshape(6, 6, 10, 3, 3)
+    cut = results.vertical_cut(path, "known_rotating", normal="y", offset=0.0)
+    assert cut["u"].shape == (6, 10)
+    np.testing.assert_allclose(cut["stress"], 0.5 * (S[:, 2] + S[:, 3]), rtol=1e-12)
+    np.testing.assert_allclose(cut["u"], pts[:, 2, :, 0])
+    on_plane = results.vertical_cut(path, "known_rotating", normal="y", offset=float(pts[0, 3, 0, 1]))
+    np.testing.assert_allclose(on_plane["stress"], S[:, 3], rtol=1e-12)
+    across = results.vertical_cut(path, "known_rotating", normal="x", offset=0.0)
+    np.testing.assert_allclose(across["u"], pts[2, :, :, 1])
+    np.testing.assert_allclose(across["stress_plane"][..., 1, 1], 3.0)
+    # in-plane stress [[sxx, 1], [1, 3]] at y = 0: sxx = 1, eigenvalues 2 -+ sqrt(2), major
+    # direction at 67.5 degrees from x, tilted 22.5 degrees from the vertical
+    e = results.stress_ellipses(cut)
+    P = 4.0 / 3.0
+    np.testing.assert_allclose(e["major"], (2 + math.sqrt(2)) / P, rtol=1e-9)
+    np.testing.assert_allclose(e["minor"], (2 - math.sqrt(2)) / P, rtol=1e-9)
+    np.testing.assert_allclose(np.abs(e["tilt"]), 22.5, atol=1e-9)
+    np.testing.assert_allclose(np.mod(e["angle"], 180.0), 67.5, atol=1e-9)
+    rows = results.bubble_table([path])
+    assert rows[0]["name"] == "tiny" and 0 <= rows[0]["snapshots"] <= 4
+
+
+def test_find_results_and_small_run_cache(run_file, tmp_path, monkeypatch):
+    import shutil
+
+    folder = tmp_path / "res"
+    folder.mkdir()
+    results.reduce(run_file["path"], str(folder / "a.h5"))
+    (folder / "junk.h5").write_bytes(b"not hdf5")
+    with h5py.File(folder / "running.h5", "w") as h:
+        h.attrs["scenario"] = json.dumps({"name": "x"})
+        h.attrs["status"] = "running"
+    assert results.find_results(folder) == [str(folder / "a.h5")]
+    # a cached small run is found without running anything: the key is the scenario's content
+    monkeypatch.setenv("WARPDEM_NOTEBOOK_CACHE", str(tmp_path / "cache"))
+    assert results.cache_dir() == tmp_path / "cache"
+    cached = results.cached_path(TINY)
+    assert cached.parent == tmp_path / "cache" and cached.name.startswith("tiny-")
+    shutil.copy(folder / "a.h5", cached)
+    assert results.small_run(TINY, log=lambda *a: None) == str(cached)  # found, not run
+    assert results.cached_path("tiny") == cached
+    # a changed scenario gets another key
+    import yaml
+
+    data = yaml.safe_load(open(TINY))
+    data["stirrer"]["turns"] = 2.0
+    changed = tmp_path / "tiny.yaml"
+    changed.write_text(yaml.safe_dump(data))
+    assert results.cached_path(str(changed)) != cached
+    for fig, names in results.SMALL.items():
+        for n in names:
+            assert os.path.exists(os.path.join(ROOT, "scenarios", "small", n + ".yaml")), (fig, n)
