@@ -203,11 +203,10 @@ def test_drag_table_against_the_time_series(run_file):
     assert row["drag_stationary_dimensionless_bulk"] == pytest.approx(f[stat_sel].mean() / (scale * 0.58), rel=1e-12)
     assert row["E_star"] == pytest.approx(r["beads"]["E"] / (rho * 9.81 * d), rel=1e-12)
     assert row["h_over_L"] == pytest.approx(0.011 / L) and row["depth_requested_over_L"] == pytest.approx(0.010 / L)
-    # the runner's spread: standard error over whole turns (turns 0 and 1 in (0.75, 1.5])
-    per_turn = [f[stat_sel & (np.floor(t) == k)].mean() for k in (0, 1)]
-    assert row["drag_stationary_spread"] == pytest.approx(np.std(per_turn) / math.sqrt(2), rel=1e-12)
-    # a stationary window shorter than a turn (0.75): standard deviation over its six eighth turns
+    # a stationary window shorter than a turn (0.75): standard deviation over its six eighth turns,
+    # and the runner's spread is its standard error
     eighths = [f[(t > lo) & (t <= lo + 0.125)].mean() for lo in 0.75 + np.arange(6) * 0.125]
+    assert row["drag_stationary_spread"] == pytest.approx(np.std(eighths) / math.sqrt(6), rel=1e-12)
     assert row["drag_stationary_std_bin"] == 0.125
     assert row["drag_stationary_std"] == pytest.approx(np.std(eighths), rel=1e-12)
     eighths = [f[(t > lo) & (t <= lo + 0.125)].mean() for lo in np.arange(4) * 0.125]

@@ -95,7 +95,10 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
         R = parse_radius(radius, d)
         t0, t1, wname = parse_window(window, scn["stirrer"]["turns"], der["stationary_turns"])
         snaps = sorted(h["snapshots"].keys(), key=int)
-        chosen = [s for s in snaps if t0 <= h["snapshots"][s].attrs["turns"] <= t1]
+        # a snapshot is taken at the first time-series row at or past its scheduled turn, so it
+        # may land up to one row late: allow one row's worth of turns (+1 %) past the window's end
+        row_turns = h.attrs["dt"] * scn["output"]["timeseries_every"] * scn["stirrer"]["rate"]
+        chosen = [s for s in snaps if t0 <= h["snapshots"][s].attrs["turns"] <= t1 + 1.01 * row_turns]
         if not chosen:
             have = [round(float(h["snapshots"][s].attrs["turns"]), 3) for s in snaps]
             raise ConfigError([f"--window {window!r} ({t0:g} to {t1:g} turns) holds no snapshot; snapshots are at turns {have}"])

@@ -38,8 +38,11 @@ def main(argv=None) -> int:
     pl.add_argument("--analysis", default=None, help="analysis group, e.g. stationary_rotating (default: the first)")
     pl.add_argument("-o", "--output", default=None, help="PNG file (default: <file>_<figure>.png)")
     pl.add_argument("--size", default=None, help="WIDTHxHEIGHT in pixels (default 720x540, 1200x900 for the 3D figures)")
+    rd = sub.add_parser("reduce", help="copy a run without its snapshots (attributes, time series, analyses) for results/")
+    rd.add_argument("file")
+    rd.add_argument("output")
     args = p.parse_args(argv)
-    if args.command in ("run", "info", "analyze", "plot"):
+    if args.command in ("run", "info", "analyze", "plot", "reduce"):
         import warp as wp  # noqa: PLC0415
 
         from .errors import ConfigError, SimulationError  # noqa: PLC0415
@@ -50,6 +53,12 @@ def main(argv=None) -> int:
                 from .runner import info  # noqa: PLC0415
 
                 print(info(args.file))
+                return 0
+            if args.command == "reduce":
+                from .results import reduce  # noqa: PLC0415
+
+                sizes = reduce(args.file, args.output)
+                print(f"wrote {args.output}: {sizes}")
                 return 0
             if args.command == "plot":
                 from .plots import plot  # noqa: PLC0415

@@ -11,7 +11,7 @@ runs the notebooks fall back on when no reduced results are committed.
 
 Drag means are the runner's summary attributes (`drag_first_half_turn`, `drag_stationary` [N]:
 time-series means over 0 < turns <= 0.5 and over the last `stationary_turns` turns) and their
-`*_spread` (the runner's standard error over whole turns). What this module adds is `*_std`,
+`*_spread` (the runner's standard error over bins). What this module adds is `*_std`,
 the standard deviation of the means over bins of the same window (`*_std_bin` [turn]): eighth
 turns for the first half turn, half turns for a stationary window of a turn or more (the
 cylinder is symmetric, so the drag has a period of half a turn), eighth turns for a shorter

@@ -615,9 +615,17 @@ class Runner:
             summ[name] = val
             summ[name + "_dimensionless"] = val / scale
             summ[name + "_dimensionless_bulk"] = val / (scale * phi)
-            # spread over whole turns (or half turns for the first one): the uncertainty of the mean
-            per = [drag[sel & (np.floor(t) == k)].mean() for k in np.unique(np.floor(t[sel]))] if sel.any() else []
+            # the uncertainty of the mean: standard error of the means over bins of an eighth of a
+            # turn (first half turn, or a stationary window under one turn) or of half turns
+            t0 = 0.0 if name == "drag_first_half_turn" else turns - self.der["stationary_turns"]
+            span = 0.5 if name == "drag_first_half_turn" else self.der["stationary_turns"]
+            w = 0.5 if span >= 1.0 else 0.125
+            nb = max(1, int(round(span / w)))
+            # bins (t0 + k w, t0 + (k + 1) w] like the windows; a row just past the end joins the last
+            b = np.clip(np.ceil((t[sel] - t0) / w).astype(int) - 1, 0, nb - 1)
+            per = [drag[sel][b == k].mean() for k in range(nb) if np.any(b == k)]
             summ[name + "_spread"] = float(np.std(per) / math.sqrt(len(per))) if len(per) > 1 else float("nan")
+            summ[name + "_spread_bin_turns"] = w
         self.log.info(f"[5 rotate] drag first half turn {summ['drag_first_half_turn']:.4g} N ({summ['drag_first_half_turn_dimensionless']:.3g} rho_g g L^2 D), "
                       f"stationary {summ['drag_stationary']:.4g} N ({summ['drag_stationary_dimensionless']:.3g})")
 
@@ -660,7 +668,8 @@ def info(path: str) -> str:
                  f"  warpdem {h.attrs.get('warpdem_version')}, warp {h.attrs.get('warp_version')}, device {h.attrs.get('device')}, dt = {h.attrs.get('dt'):.4g} s"]
         if "time" in ts and len(ts["time"]):
             lines.append(f"  {len(ts['time'])} time-series rows, t = {ts['time'][-1]:.4g} s, turns = {ts['turns'][-1]:.3f} of {scn['stirrer']['turns']:g}")
-        lines.append(f"  snapshots: {len(h['snapshots'])}")
+        dropped = h["snapshots"].attrs.get("dropped")
+        lines.append(f"  snapshots: {len(h['snapshots'])}" + (f" ({dropped} dropped by warpdem reduce)" if dropped is not None else ""))
         for k in ("bead_count", "packing_fraction", "free_surface_height", "depth", "depth_over_L", "beads_removed_at_placement",
                   "drag_first_half_turn", "drag_first_half_turn_dimensionless", "drag_stationary", "drag_stationary_dimensionless", "settled"):
             if k in h.attrs:

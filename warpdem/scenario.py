@@ -88,7 +88,8 @@ SCHEMA = {
         "mu_during_pour": Key(float, None, 0.0, 10.0, nullable=True, doc="bead-bead friction while pouring (stages 1-3; e.g. 0 for a dense bed), restored before settling (default: beads.mu)"),
         "E_during_fill": Key(float, None, RANGES["E"][0], RANGES["E"][1], unit="Pa", nullable=True,
                              doc="softer beads for stages 1-4 (all moduli scaled by E_during_fill / beads.E, dt by the square root of its inverse), "
-                                 "then the stiffen stage restores E with gravity raised by the same factor, an exact static equivalent, and lowers it to g"),
+                                 "then the stiffen stage restores E with gravity raised by the same factor, an exact static equivalent, and lowers it to g; "
+                                 "this reverses the side-wall friction (docs/scenarios.md, stage 5): for timing and stationary states"),
         "stiffen_time": Key(float, None, 0.0, 1e3, lo_open=True, unit="s", nullable=True,
                             doc="duration of the gravity ramp of the stiffen stage (default 10 sound-crossing times of the bed, estimated from the bottom pressure)"),
     },

@@ -9,6 +9,6 @@ seed: 1
 beads: {d: 2.0e-3, density: 2500.0, E: 2.0e7, nu: 0.45, e: 0.6, mu: 0.5}
 container: {diameter: 0.028, height: 0.030}
 stirrer: {length: 0.016, diameter: 0.00533, depth: 0.020, rate: 2.0, turns: 1.0}
-fill: {lattice_spacing: 1.1, mu_during_pour: 0.0, E_during_fill: 5.0e6}
+fill: {lattice_spacing: 1.1, mu_during_pour: 0.0}
 settle: {ke_per_bead: 5.0e-12, max_time: 0.15}
 output: {timeseries_every: 100, snapshot_every_turns: 0.125, checkpoint_every_seconds: 600, progress_every_seconds: 30}

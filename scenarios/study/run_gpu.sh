@@ -33,7 +33,7 @@ for name in "$@"; do
   for w in first-half-turn stationary; do
     timeout $(( $(left) > 5 ? $(left) - 5 : 1 )) python3 -m warpdem analyze "$out" --window $w --device cuda:0 2>&1 | tail -2
   done
-  python3 -c "import sys; from warpdem.results import reduce; reduce(sys.argv[1], sys.argv[2])" "$out" "$OUT/results/$name.h5" \
+  python3 -m warpdem reduce "$out" "$OUT/results/$name.h5" \
     && python3 -m warpdem info "$OUT/results/$name.h5" | head -30
 done
 ls -la "$OUT/results"
