@@ -363,3 +363,62 @@ def test_slice_force_balance(settled_contacts, device):
         assert T == pytest.approx(smoothed, rel=3e-3), z0 / d
         step = (m * g * (x[:, 2] > z0)).sum() - (c["force"][side, 2] * (zi_side > z0)).sum()
         assert T == pytest.approx(step, rel=8e-2), z0 / d
+
+
+@pytest.fixture(scope="module")
+def disordered_contacts(device):
+    # A disordered bed: 6 x 6 x 30 beads dropped from a loose lattice (spacing 1.6 d, +-0.25 d
+    # jitter, random velocities) into a 6.3 d square box of frictional planes, settled with weak
+    # damping; the layering of the crystalline column above is gone away from the floor.
+    d = 2e-3
+    mats = wd.MaterialTable()
+    p = mats.add(wd.Material("bead", 1e7, 0.3, 2500.0))
+    w = mats.add(wd.Material("wall", math.inf, 0.3))
+    mats.set_pair(p, p, e=0.3, mu=0.5)
+    mats.set_pair(p, w, e=0.3, mu=0.3)
+    b = wd.ModelBuilder(mats)
+    half = 3.15 * d
+    rng = np.random.default_rng(7)
+    g = np.stack(np.meshgrid(np.arange(6), np.arange(6), np.arange(30), indexing="ij"), -1).reshape(-1, 3)
+    x = (g - [2.5, 2.5, 0]) * 1.05 * d + [0, 0, 0.6 * d]
+    x[:, 2] = 0.6 * d + g[:, 2] * 1.6 * d
+    x += rng.uniform(-0.025, 0.025, x.shape) * d
+    x[:, 2] += rng.uniform(0, 0.5, len(x)) * d
+    b.add_particles(x, 0.5 * d, p, v=rng.normal(0, 0.05, x.shape))
+    b.add_plane((0, 0, 0), (0, 0, 1), w)
+    for axis in range(2):
+        for sgn in (1, -1):
+            nrm = np.zeros(3)
+            nrm[axis] = sgn
+            b.add_plane(-half * nrm, nrm, w)
+    dt = 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, 1e7, 0.3)
+    cfg = wd.SimulationConfig(damping=20.0, check_every=500, domain=((-2 * half, -2 * half, -d), (2 * half, 2 * half, 60 * d)))
+    sim = wd.Simulation(b.finalize(device), dt=dt, config=cfg)
+    sim.run(int(0.8 / dt / 500) * 500)
+    return sim, sim.record_step(), half
+
+
+def test_slice_force_balance_disordered(disordered_contacts, device):
+    # The check: integral of sigma_zz over a horizontal slice + the side-wall support
+    # above it = the weight of the beads above it, against the plain (unsmoothed) weight, in a
+    # disordered bed, at slices 6-12 d above the floor and R = 2 d. The residual is the
+    # smoothing of the residual density layering over 2R (see the crystalline test above) plus
+    # the midpoint-rule error: measured -1.5 %, +0.2 %, +0.5 %, -0.8 % at 6, 8, 10, 12 d (and
+    # within 2 % at every d from 4 to 14 d, largest -1.98 % at 11 d); tolerance 2 %.
+    sim, c, half = disordered_contacts
+    x = sim.positions()
+    m = sim.model.particle_mass_host
+    r = sim.model.particle_radius_host
+    d, g = 2e-3, 9.81
+    R = 2 * d
+    assert x[:, 2].max() > 16 * d  # the bed reaches above the slices (+ 2R)
+    assert sim.kinetic_energy() / len(x) < 1e-3 * m[0] * g * d  # settled
+    side = (c["kind"] == 1) & (c["id_j"] > 0)
+    zi_side = x[c["id_i"][side], 2]
+    L = half + R
+    for z0 in np.arange(6, 13, 2) * d:
+        grid = cg.Grid((-L, -L, z0), (L, L, z0), (24, 24, 1))
+        out = cg.coarse_grain(x, r, c, grid, R, device=device)
+        T = out["stress"][:, 2, 2].sum() * grid.cell[0] * grid.cell[1]
+        step = (m * g * (x[:, 2] > z0)).sum() - (c["force"][side, 2] * (zi_side > z0)).sum()
+        assert T == pytest.approx(step, rel=0.02), (z0 / d, T / step - 1)
