@@ -13,7 +13,7 @@ import warpdem as wd
 from warpdem import coarse as cg
 from warpdem.kernels import coarse as ck
 
-from util import box_column
+from util import add_box, box_column
 
 wp.config.quiet = True
 
@@ -342,27 +342,30 @@ def test_slice_force_balance(settled_contacts, device):
     # the smoothing over 2R = 4 d): measured +0.3 % to -6.8 % for z0 = 3..8 d, so 2 % cannot be
     # met pointwise at R = 2 d; it is only asserted at 8 % here.
     sim, c, half = settled_contacts
-    x = sim.positions()
-    m = sim.model.particle_mass_host
-    r = sim.model.particle_radius_host
-    d, g = 2e-3, 9.81
-    R = 2 * d
-    side = (c["kind"] == 1) & (c["id_j"] > 0)  # wall 0 is the floor
-    zi_side = x[c["id_i"][side], 2]
+    x, m, g, R = sim.positions(), sim.model.particle_mass_host, 9.81, 2 * 2e-3
 
     def smooth_step(u):
         u = np.clip(u / R, -1.0, 1.0)
         return 0.5 + 0.75 * u - 0.25 * u**3
 
+    for z0 in np.arange(3, 9) * 2e-3:
+        T, zi_side, f_side = _slice_force(sim, c, half, z0, R, device)
+        smoothed = (m * g * smooth_step(x[:, 2] - z0)).sum() - (f_side * smooth_step(zi_side - z0)).sum()
+        assert T == pytest.approx(smoothed, rel=3e-3), z0
+        step = (m * g * (x[:, 2] > z0)).sum() - (f_side * (zi_side > z0)).sum()
+        assert T == pytest.approx(step, rel=8e-2), z0
+
+
+def _slice_force(sim, c, half, z0, R, device):
+    """Vertical force [N] across the plane z = z0 (the sigma_zz integral over a 24 x 24 slice
+    reaching R beyond the box walls), and the heights [m] and vertical forces [N] of the
+    side-wall contacts (walls 1-4; wall 0 is the floor)."""
+    x = sim.positions()
     L = half + R
-    for z0 in np.arange(3, 9) * d:
-        grid = cg.Grid((-L, -L, z0), (L, L, z0), (24, 24, 1))
-        out = cg.coarse_grain(x, r, c, grid, R, device=device)
-        T = out["stress"][:, 2, 2].sum() * grid.cell[0] * grid.cell[1]
-        smoothed = (m * g * smooth_step(x[:, 2] - z0)).sum() - (c["force"][side, 2] * smooth_step(zi_side - z0)).sum()
-        assert T == pytest.approx(smoothed, rel=3e-3), z0 / d
-        step = (m * g * (x[:, 2] > z0)).sum() - (c["force"][side, 2] * (zi_side > z0)).sum()
-        assert T == pytest.approx(step, rel=8e-2), z0 / d
+    grid = cg.Grid((-L, -L, z0), (L, L, z0), (24, 24, 1))
+    out = cg.coarse_grain(x, sim.model.particle_radius_host, c, grid, R, device=device)
+    side = (c["kind"] == 1) & (c["id_j"] > 0)
+    return out["stress"][:, 2, 2].sum() * grid.cell[0] * grid.cell[1], x[c["id_i"][side], 2], c["force"][side, 2]
 
 
 @pytest.fixture(scope="module")
@@ -385,12 +388,7 @@ def disordered_contacts(device):
     x += rng.uniform(-0.025, 0.025, x.shape) * d
     x[:, 2] += rng.uniform(0, 0.5, len(x)) * d
     b.add_particles(x, 0.5 * d, p, v=rng.normal(0, 0.05, x.shape))
-    b.add_plane((0, 0, 0), (0, 0, 1), w)
-    for axis in range(2):
-        for sgn in (1, -1):
-            nrm = np.zeros(3)
-            nrm[axis] = sgn
-            b.add_plane(-half * nrm, nrm, w)
+    add_box(b, half, w)
     dt = 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, 1e7, 0.3)
     cfg = wd.SimulationConfig(damping=20.0, check_every=500, domain=((-2 * half, -2 * half, -d), (2 * half, 2 * half, 60 * d)))
     sim = wd.Simulation(b.finalize(device), dt=dt, config=cfg)
@@ -406,19 +404,10 @@ def test_slice_force_balance_disordered(disordered_contacts, device):
     # the midpoint-rule error: measured -1.5 %, +0.2 %, +0.5 %, -0.8 % at 6, 8, 10, 12 d (and
     # within 2 % at every d from 4 to 14 d, largest -1.98 % at 11 d); tolerance 2 %.
     sim, c, half = disordered_contacts
-    x = sim.positions()
-    m = sim.model.particle_mass_host
-    r = sim.model.particle_radius_host
-    d, g = 2e-3, 9.81
-    R = 2 * d
+    x, m, d, g = sim.positions(), sim.model.particle_mass_host, 2e-3, 9.81
     assert x[:, 2].max() > 16 * d  # the bed reaches above the slices (+ 2R)
     assert sim.kinetic_energy() / len(x) < 1e-3 * m[0] * g * d  # settled
-    side = (c["kind"] == 1) & (c["id_j"] > 0)
-    zi_side = x[c["id_i"][side], 2]
-    L = half + R
     for z0 in np.arange(6, 13, 2) * d:
-        grid = cg.Grid((-L, -L, z0), (L, L, z0), (24, 24, 1))
-        out = cg.coarse_grain(x, r, c, grid, R, device=device)
-        T = out["stress"][:, 2, 2].sum() * grid.cell[0] * grid.cell[1]
-        step = (m * g * (x[:, 2] > z0)).sum() - (c["force"][side, 2] * (zi_side > z0)).sum()
+        T, zi_side, f_side = _slice_force(sim, c, half, z0, 2 * d, device)
+        step = (m * g * (x[:, 2] > z0)).sum() - (f_side * (zi_side > z0)).sum()
         assert T == pytest.approx(step, rel=0.02), (z0 / d, T / step - 1)

@@ -31,6 +31,16 @@ def pair_overlap(sim, r0, r1):
     return r0 + r1 - np.linalg.norm(x[0] - x[1])
 
 
+def add_box(builder, half, wall_material):
+    """Floor z = 0 (wall 0) and four side planes |x|, |y| = half [m] (walls 1-4)."""
+    builder.add_plane((0, 0, 0), (0, 0, 1), wall_material)
+    for axis in range(2):
+        for sgn in (1, -1):
+            nrm = np.zeros(3)
+            nrm[axis] = sgn
+            builder.add_plane(-half * nrm, nrm, wall_material)
+
+
 def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None):
     """Beads on a jittered lattice above the floor of a square box (4 planes + floor, all
     frictional walls), ready to be poured. Returns (sim, mats, builder, box half-width)."""
@@ -45,12 +55,7 @@ def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wal
     g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
     x = (g + 0.5) * d * 1.05 - [half, half, 0] + rng.uniform(-0.02, 0.02, g.shape) * d
     b.add_particles(x, 0.5 * d, p)
-    b.add_plane((0, 0, 0), (0, 0, 1), w)
-    for axis in range(2):
-        for sgn in (1, -1):
-            nrm = np.zeros(3)
-            nrm[axis] = sgn
-            b.add_plane(-half * nrm, nrm, w)
+    add_box(b, half, w)
     dt = dt or 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3)
     domain = ((-2 * half, -2 * half, -d), (2 * half, 2 * half, layers * d * 2))
     cfg = config or wd.SimulationConfig(damping=0.0)
