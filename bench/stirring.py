@@ -192,6 +192,7 @@ def main():
     wp.config.quiet = True
     wp.init()
     dev = wp.get_device(args.device)
+    wp.set_device(dev)  # events are recorded on the current device's stream
     workdir = tempfile.mkdtemp(prefix="warpdem-bench-")
     bw = copy_bandwidth(dev, nbytes=(1 << 30) if dev.is_cuda else (1 << 26), reps=10 if dev.is_cuda else 3)
     sizes = [int(s) for s in args.beads.split(",")]
