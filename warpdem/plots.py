@@ -117,14 +117,13 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                 a1.set_ylabel("z / L")
                 a1.legend(fontsize=7)
             else:
-                g = h["analysis"][gname]
-                shape = tuple(g.attrs["grid_shape"])
-                pts = g["points"][:].reshape(shape + (3,))
-                j = shape[1] // 2  # the vertical plane y ~ 0, through the stirrer axis (rotating frame)
-                x, z = pts[:, j, :, 0], pts[:, j, :, 2]
-                P = g["pressure"][:].reshape(shape)[:, j, :]
-                valid = g["valid"][:].reshape(shape)[:, j, :]
-                Pm = np.where(valid, P / scale_p, np.nan)
+                from .results import vertical_cut  # noqa: PLC0415
+
+                # the vertical plane y = 0 through the stirrer axis (rotating frame), interpolated
+                cut = vertical_cut(path, gname, normal="y", offset=0.0)
+                x, z, valid = cut["u"], cut["z"], cut["valid"]
+                P = cut["pressure"]
+                Pm = np.where(valid, cut["pressure_dimensionless"], np.nan)
                 za = scn["derived"]["axis_height"]
                 if figure == "pressure-map":
                     cs = ax.contourf(x / L, z / L, Pm, levels=12, cmap="viridis")
@@ -132,13 +131,13 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                 else:
                     from matplotlib.patches import Ellipse  # noqa: PLC0415
 
-                    S = g["stress"][:].reshape(shape + (3, 3))[:, j, :][..., [0, 2]][..., [0, 2], :]
+                    S = cut["stress_plane"]
                     cmap = plt.get_cmap("viridis")
                     finite = Pm[np.isfinite(Pm)]
                     lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
-                    cell = min(np.diff(x[:, 0]).mean(), np.diff(z[0]).mean())
-                    for a in range(shape[0]):
-                        for b in range(shape[2]):
+                    cell = min(cut["cell"])
+                    for a in range(x.shape[0]):
+                        for b in range(x.shape[1]):
                             if not valid[a, b] or P[a, b] <= 0:
                                 continue
                             lam, vec = np.linalg.eigh(S[a, b])
