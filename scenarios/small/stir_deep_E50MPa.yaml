@@ -1,7 +1,7 @@
 # scenarios/small/stir_deep.yaml with beads 10 times stiffer, E = 50 MPa (E* = 1.0e6, the
 # paper's plateau threshold): the CPU check of the paper's "with stiffer particles the drag
 # after the first half turn exhibits a more pronounced decrease". dt is 3.2 times smaller,
-# so it takes ~3 times longer (about 7 minutes on one core).
+# so it takes ~3 times longer (about 10 minutes on one busy core).
 name: stir_deep_E50MPa
 seed: 1
 beads: {d: 2.0e-3, density: 2500.0, E: 5.0e7, nu: 0.45, e: 0.6, mu: 0.5}
