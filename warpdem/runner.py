@@ -140,9 +140,8 @@ class Runner:
 
     def _pour_friction(self) -> bool:
         """Whether bead-bead friction is fill.mu_during_pour now (stages 1-3). With a soft fill,
-        friction is back for the soft settle and the gravity ramp: a frictionless bed never
-        comes to rest (measured: KE/bead still 5e-10 J after 0.4 s, scenarios/small/tiny.yaml),
-        and ramping it gave a larger change of the packing than ramping the frictional one."""
+        friction is back for the soft settle and the gravity ramp too: a frictionless bed never
+        comes to rest (measured: KE/bead still 5e-10 J after 0.4 s, scenarios/small/tiny.yaml)."""
         if self.r["fill"]["mu_during_pour"] is None:
             return False
         return self.meta["stage"] in ("pour_below", "place_cylinder", "pour_above")
