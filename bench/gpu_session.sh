@@ -11,7 +11,7 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee "$OUT
 git log -1 --format='commit %H %cd' 2>/dev/null | tee -a "$OUT/gpu.txt"
 WARPDEM_TEST_DEVICE=cuda:0 timeout ${PARITY_SECONDS:-120} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py 2>&1 \
   | tee "$OUT/pytest_cuda_parity.log" | tail -15
-timeout ${BENCH_SECONDS:-230} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
+timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
   --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" \
   --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25
 # The README's main job on the GPU: its drag per half turn is compared with the CPU run's.

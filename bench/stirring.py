@@ -50,7 +50,8 @@ def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
         "stirrer": {"length": p["length"] * s, "diameter": p["stirrer_d"] * s, "facets": 32, "segments": 12,
                     "depth": p["depth"] * s, "rate": 0.5, "turns": 20.0},
         "fill": {"count": int(n), "packing_fraction": p["phi"], "mu_during_pour": 0.0, "E_during_fill": E_fill},
-        "settle": {"max_time": 0.1},
+        # long enough for the lower lattice to land before the stirrer is placed (fall ~0.3 s at 1M beads)
+        "settle": {"max_time": 0.3},
         "output": {"timeseries_every": 1000, "snapshot_every_turns": 0.0, "checkpoint_every_seconds": 1e6, "progress_every_seconds": 20.0},
         "engine": {"check_every": 1000},
     }
