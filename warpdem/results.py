@@ -142,6 +142,14 @@ def binned(turns: np.ndarray, values: np.ndarray, width: float, sel: np.ndarray 
     return (ks + 0.5) * width, np.array([v[k == j].mean() for j in ks])
 
 
+def bin_width(window: str, stationary_turns: float) -> float:
+    """Bin width [turn] of a summary window's uncertainty: 1/8 turn for the first half turn and
+    for stationary windows under one turn, else 1/2 turn (the runner's `*_spread` uses it too)."""
+    if window == "stationary" and stationary_turns >= 2 * STATIONARY_BIN_TURNS:
+        return STATIONARY_BIN_TURNS
+    return FIRST_BIN_TURNS
+
+
 def _std_over_bins(t, drag, sel, width):
     _, means = binned(t, drag, width, sel)
     return float(np.std(means)) if len(means) > 1 else float("nan")
@@ -181,8 +189,8 @@ def drag_table(paths) -> list[dict]:
                  "h_over_L": _attr(h, "depth_over_L"), "packing_fraction": _attr(h, "packing_fraction"),
                  "packing_fraction_global": _attr(h, "packing_fraction_global"), "bead_count": _attr(h, "bead_count", -1), "scale": scale}
             sel = windows(st["turns"], der["stationary_turns"], t)
-            stat_bin = STATIONARY_BIN_TURNS if der["stationary_turns"] >= 2 * STATIONARY_BIN_TURNS else FIRST_BIN_TURNS
-            for w, width in (("first_half_turn", FIRST_BIN_TURNS), ("stationary", stat_bin)):
+            for w in ("first_half_turn", "stationary"):
+                width = bin_width(w, der["stationary_turns"])
                 k = "drag_" + w
                 for suffix in ("", "_dimensionless", "_dimensionless_bulk", "_spread"):
                     r[k + suffix] = float(_attr(h, k + suffix))

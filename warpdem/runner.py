@@ -35,6 +35,7 @@ from .coarse import mesh_distance
 from .errors import ConfigError, SimulationError
 from .mesh import capped_cylinder, load_mesh, segment_distance
 from .model import ModelBuilder
+from .results import bin_width, binned, windows
 from .scenario import Scenario
 from .simulation import Simulation, SimulationConfig, subset_state
 
@@ -509,17 +510,20 @@ class Runner:
                 self.sim.set_pair(self.bead, self.bead, mu=self.r["beads"]["mu"])  # friction back after the pour
             self._enter()
         settled = self._settle_until(3, 0.0, "4 settle")
+        summ = self.meta["summary"]
+        summ.update(self._measure_bed(), settled=bool(settled), depth_requested=self.r["stirrer"]["depth"])
+        self.log.info(f"[4 settle] free surface at {summ['free_surface_height']:.4g} m, packing fraction {summ['packing_fraction']:.3f} (bulk), "
+                      f"{summ['packing_fraction_global']:.3f} (global), axis depth h = {summ['depth']:.4g} m "
+                      f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
+
+    def _measure_bed(self) -> dict:
+        """Bead count, free surface [m], packing fractions (bulk, global) and axis depth [m], h/L."""
         x = self.sim.positions()
         zs = self.free_surface(x)
-        phi = self.packing_fraction(x, zs)
-        phi_global = self.global_packing_fraction(len(x), zs)
-        summ = self.meta["summary"]
-        summ.update({"bead_count": int(len(x)), "settled": bool(settled), "free_surface_height": zs, "packing_fraction": phi,
-                     "packing_fraction_global": phi_global,
-                     "depth": zs - self.der["axis_height"], "depth_over_L": (zs - self.der["axis_height"]) / self.r["stirrer"]["length"],
-                     "depth_requested": self.r["stirrer"]["depth"]})
-        self.log.info(f"[4 settle] free surface at {zs:.4g} m, packing fraction {phi:.3f} (bulk), {phi_global:.3f} (global), axis depth h = {zs - self.der['axis_height']:.4g} m "
-                      f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
+        depth = zs - self.der["axis_height"]
+        return {"bead_count": int(len(x)), "free_surface_height": zs, "packing_fraction": self.packing_fraction(x, zs),
+                "packing_fraction_global": self.global_packing_fraction(len(x), zs), "depth": depth,
+                "depth_over_L": depth / self.r["stirrer"]["length"]}
 
     def _stage_stiffen(self):
         """Soft fill -> target stiffness. Scaling every modulus and gravity by the same factor
@@ -548,14 +552,10 @@ class Runner:
             self._advance(s_next - done, ROW_STAGE["stiffen"])
         sim.set_gravity((0.0, 0.0, -g0))
         settled = self._settle_until(ROW_STAGE["stiffen"], 0.0, "5 stiffen")
-        x = sim.positions()
-        zs = self.free_surface(x)
         summ = self.meta["summary"]
-        summ.update({"settled": bool(settled), "free_surface_height_soft": summ["free_surface_height"], "free_surface_height": zs,
-                     "packing_fraction_soft": summ["packing_fraction"], "packing_fraction": self.packing_fraction(x, zs),
-                     "packing_fraction_global": self.global_packing_fraction(len(x), zs),
-                     "depth": zs - self.der["axis_height"], "depth_over_L": (zs - self.der["axis_height"]) / self.r["stirrer"]["length"]})
-        self.log.info(f"[5 stiffen] free surface {summ['free_surface_height_soft']:.5g} -> {zs:.5g} m, packing fraction "
+        summ.update(settled=bool(settled), free_surface_height_soft=summ["free_surface_height"], packing_fraction_soft=summ["packing_fraction"])
+        summ.update(self._measure_bed())
+        self.log.info(f"[5 stiffen] free surface {summ['free_surface_height_soft']:.5g} -> {summ['free_surface_height']:.5g} m, packing fraction "
                       f"{summ['packing_fraction_soft']:.4f} -> {summ['packing_fraction']:.4f}, h/L = {summ['depth_over_L']:.3f}")
 
     def _stage_rotate(self):
@@ -599,30 +599,23 @@ class Runner:
         t = np.asarray(self.rows["turns"])
         drag = np.asarray(self.rows["drag_force"])
         stage = np.asarray(self.rows["stage"])
-        rot = stage == 4
+        rot = stage == ROW_STAGE["rotate"]
         t, drag = t[rot], drag[rot]
-        turns = self.r["stirrer"]["turns"]
-        first = (t > 0) & (t <= 0.5)
-        stat = t > turns - self.der["stationary_turns"]
+        sels = windows(self.r["stirrer"]["turns"], self.der["stationary_turns"], t)
         summ = self.meta["summary"]
         scale = self.der["drag_scale_grain"]
         phi = summ.get("packing_fraction", float("nan"))
         if not math.isfinite(phi):
             phi = summ.get("packing_fraction_global", float("nan"))
-        for name, sel in (("drag_first_half_turn", first), ("drag_stationary", stat)):
+        for window in ("first_half_turn", "stationary"):
+            name, sel = "drag_" + window, sels[window]
             val = float(drag[sel].mean()) if sel.any() else float("nan")
             summ[name] = val
             summ[name + "_dimensionless"] = val / scale
             summ[name + "_dimensionless_bulk"] = val / (scale * phi)
-            # the uncertainty of the mean: standard error of the means over bins of an eighth of a
-            # turn (first half turn, or a stationary window under one turn) or of half turns
-            t0 = 0.0 if name == "drag_first_half_turn" else turns - self.der["stationary_turns"]
-            span = 0.5 if name == "drag_first_half_turn" else self.der["stationary_turns"]
-            w = 0.5 if span >= 1.0 else 0.125
-            nb = max(1, int(round(span / w)))
-            # bins (t0 + k w, t0 + (k + 1) w] like the windows; a row just past the end joins the last
-            b = np.clip(np.ceil((t[sel] - t0) / w).astype(int) - 1, 0, nb - 1)
-            per = [drag[sel][b == k].mean() for k in range(nb) if np.any(b == k)]
+            # the uncertainty of the mean: standard error of the means over the window's bins
+            w = bin_width(window, self.der["stationary_turns"])
+            _, per = binned(t, drag, w, sel)
             summ[name + "_spread"] = float(np.std(per) / math.sqrt(len(per))) if len(per) > 1 else float("nan")
             summ[name + "_spread_bin_turns"] = w
         self.log.info(f"[5 rotate] drag first half turn {summ['drag_first_half_turn']:.4g} N ({summ['drag_first_half_turn_dimensionless']:.3g} rho_g g L^2 D), "
