@@ -9,6 +9,7 @@ steps are timed (captured graphs of --check-every steps on CUDA, timed with devi
 
     python bench/stirring.py --device cuda:0 --beads 50000,350000,1000000 --naive .devwarp/naive_step.py
     python bench/stirring.py --device cpu --beads 2000,10000 --steps 2000 --skip 200
+    python bench/stirring.py --device cuda:0 --beads 350000 --skins 0.2,0.1,0.05   # Verlet skin [d]
 
 Printed: beads, contacts and neighbours per bead, rebuilds per 1000 steps, us per step,
 particle-steps/s, memory held by the simulation's arrays, the split of a step between kernel
@@ -115,7 +116,8 @@ class Clock:
 
 def kernel_split(sim, reps):
     """Seconds per launch of each kernel group, measured alone on the current state, which is
-    restored afterwards (the force kernels advance the springs)."""
+    restored before each group and afterwards (the integration group alone would drive the
+    stirrer into the beads, the force kernels advance the springs)."""
     saved = sim.exact_state()
     groups = {
         "integration": ["clock", "vertices", "begin", "end"],
@@ -124,6 +126,7 @@ def kernel_split(sim, reps):
     }
     out = {}
     for g, names in groups.items():
+        sim.restore_exact_state(saved)
         with Clock(sim.device) as c:
             for _ in range(reps):
                 for nm in names:
@@ -177,6 +180,33 @@ def copy_bandwidth(device, nbytes=1 << 30, reps=10):
     return 2 * nbytes * reps / c.seconds
 
 
+def time_stirring(run, how, skin, args, dev):
+    """One table row: start the stirrer on the runner's packing, skip, time, split."""
+    sim = run.sim
+    n_real = sim.model.particle_count
+    print(f"[{n_real} beads, skin {skin:g} d] {how}; dt = {sim.dt.numpy()[0]:.3g} s", flush=True)
+    sim.set_mesh_motion(0, omega=run.der["omega"])
+    sim.run(args.skip)
+    wp.synchronize_device(dev)
+    r0 = sim.rebuilds
+    with Clock(dev) as c:
+        sim.run(args.steps)
+    el = c.seconds
+    dg = sim.diagnostics()
+    drag = 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.r["stirrer"]["length"]  # [N], before the split's extra launches
+    split = kernel_split(sim, args.split_reps)
+    bpb, nbr = bytes_per_bead_step(sim)
+    ps = n_real * args.steps / el
+    rb = 1000 * (sim.rebuilds - r0) / args.steps
+    print(f"[{n_real} beads, skin {skin:g} d] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step, drag {drag:.3g} N; split (us): "
+          + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()), flush=True)
+    return {"beads": n_real, "skin_d": skin, "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
+            "neighbours_per_bead": nbr, "rebuilds_per_1000": rb, "us_per_step": el / args.steps * 1e6,
+            "particle_steps_per_s": ps, "memory_MiB": array_bytes(sim) / 2**20, "bytes_per_bead_step": bpb,
+            "implied_bandwidth": bpb * ps, "split_us": {k: v * 1e6 for k, v in split.items()},
+            "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5, "drag_N": drag}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cuda:0")
@@ -187,6 +217,7 @@ def main():
     ap.add_argument("--E-fill", type=float, default=2e7, help="Young's modulus of the fill [Pa]")
     ap.add_argument("--cache", default=None, help="directory of settled packings (reused when present)")
     ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
+    ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
@@ -202,38 +233,27 @@ def main():
         print("naive step (../shared/bench/naive_step.py), same call:", flush=True)
         subprocess.run([sys.executable, args.naive, *[f"{n}:{max(1000, args.steps // 5)}" for n in sizes]], check=False)
     rows = []
+    skins = [float(k) for k in args.skins.split(",")]
     for n in sizes:
         run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
-        sim = run.sim
-        n_real = sim.model.particle_count
-        print(f"[{n_real} beads] {how}; dt = {sim.dt.numpy()[0]:.3g} s", flush=True)
-        sim.set_mesh_motion(0, omega=run.der["omega"])
-        sim.run(args.skip)
-        wp.synchronize_device(dev)
-        r0 = sim.rebuilds
-        with Clock(dev) as c:
-            sim.run(args.steps)
-        el = c.seconds
-        dg = sim.diagnostics()
-        split = kernel_split(sim, args.split_reps)
-        bpb, nbr = bytes_per_bead_step(sim)
-        ps = n_real * args.steps / el
-        rb = 1000 * (sim.rebuilds - r0) / args.steps
-        rows.append({"beads": n_real, "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
-                     "neighbours_per_bead": nbr, "rebuilds_per_1000": rb, "us_per_step": el / args.steps * 1e6,
-                     "particle_steps_per_s": ps, "memory_MiB": array_bytes(sim) / 2**20, "bytes_per_bead_step": bpb,
-                     "implied_bandwidth": bpb * ps, "split_us": {k: v * 1e6 for k, v in split.items()},
-                     "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5, "drag_N": 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.r["stirrer"]["length"]})
-        print(f"[{n_real} beads] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step; split (us): "
-              + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()), flush=True)
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
+        start = run.sim.get_state() if len(skins) > 1 else None
+        for k, skin in enumerate(skins):
+            if k > 0 or skin != 0.2:  # the runner's sim has the default skin, 0.2 d
+                # the same packing and history in a simulation with another skin
+                run.r["engine"]["skin"] = skin * run.d
+                x0 = start["particle_x"] if start is not None else run.sim.get_state()["particle_x"]
+                st = start if start is not None else run.sim.get_state()
+                run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
+                run.sim.load_state(st)
+            rows.append(time_stirring(run, how, skin, args, dev))
+            if args.json:
+                with open(args.json, "w") as fh:
+                    json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
     print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
-    print(f"{'beads':>9} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
+    print(f"{'beads':>9} {'skin/d':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
     for r in rows:
-        print(f"{r['beads']:>9} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
+        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
               f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} {r['implied_bandwidth'] / 1e9:>6.0f} "
               f"{r['implied_bandwidth'] / bw:>7.1%}")
     print("\nkernel split (us per launch; rebuild per rebuild, times rebuilds per step in the share):")
@@ -241,7 +261,7 @@ def main():
         s = r["split_us"]
         per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
         parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
-        print(f"{r['beads']:>9}: {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
+        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
 
 
 if __name__ == "__main__":

@@ -1,49 +1,54 @@
 """CPU and CUDA run the same kernels: same forces on a settled packing, graph = eager.
-Skipped where no CUDA device is present (CI); run on the GPU machine."""
+Skipped where no CUDA device is present (CI); run on the GPU machine. Where warp has no CPU
+backend (the GPU machine's packed warp), the CPU side comes from WARPDEM_CPU_REFERENCE, a file
+written by `python tests/cpu_reference.py` (tests/cpu_reference.py)."""
+
+import os
 
 import numpy as np
 import pytest
 import warp as wp
 
-import warpdem as wd
-
-from util import box_column
+import cpu_reference as cref
 
 wp.init()
 pytestmark = pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")
 
 
 @pytest.fixture(scope="module")
-def settled_state():
-    sim, _, _ = box_column("cpu", config=wd.SimulationConfig(damping=20.0, check_every=500))
-    sim.run(int(0.4 / sim._dt_host))
-    return sim.get_state()
+def ref():
+    path = os.environ.get("WARPDEM_CPU_REFERENCE")
+    if path:
+        return cref.load_file(path)
+    if not wp.is_cpu_available():
+        pytest.skip("warp has no CPU backend here and WARPDEM_CPU_REFERENCE is not set")
+    return cref.compute()
 
 
-def _load(device, state, **cfg):
-    sim, _, _ = box_column(device, config=wd.SimulationConfig(damping=20.0, check_every=100, **cfg))
-    sim.load_state(state)
-    return sim
+@pytest.fixture(scope="module")
+def settled_state(ref):
+    return cref.section(ref, "state")
 
 
-def test_same_forces_on_cpu_and_cuda(settled_state):
+def test_same_forces_on_cpu_and_cuda(ref, settled_state):
     # Same state and contact history on both devices, 200 steps each: the contact forces agree
     # to 1e-5 relative (float32 arithmetic; the GPU fuses multiply-adds, the CPU may not).
-    cpu = _load("cpu", settled_state)
-    gpu = _load("cuda:0", settled_state)
-    np.testing.assert_array_equal(gpu.positions(), cpu.positions())
-    cpu.run(200)
-    gpu.run(200)
-    fc, fg = cpu.forces(), gpu.forces()
+    gpu = cref.load("cuda:0", settled_state)
+    np.testing.assert_array_equal(gpu.positions(), settled_state["particle_x"])
+    gpu.run(cref.FORCE_STEPS)
+    fc, fg = ref["forces"], gpu.forces()
     assert np.linalg.norm(fg - fc) / np.linalg.norm(fc) < 1e-5
-    np.testing.assert_allclose(gpu.wall_forces(), cpu.wall_forces(), rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(gpu.wall_forces(), ref["wall_forces"], rtol=1e-5, atol=1e-9)
+    # a 1e-5 relative force difference displaces a bead by ~1e-5 g t^2 / 2 ~ 1e-10 m over the
+    # 200 steps (t ~ 2e-3 s): positions agree to 1e-9 m = 5e-7 d
+    np.testing.assert_allclose(gpu.positions(), ref["positions_after"], rtol=0, atol=1e-9)
 
 
 def test_graph_capture_equals_eager(settled_state):
     # The captured graph (with its conditional rebuild node) replays exactly the eager steps:
     # no atomics feed back into the state, so the results are bitwise equal.
-    eager = _load("cuda:0", settled_state, use_graph=False, force_rebuild_every=7, alternate_sort=True)
-    graph = _load("cuda:0", settled_state, use_graph=True, force_rebuild_every=7, alternate_sort=True)
+    eager = cref.load("cuda:0", settled_state, use_graph=False, force_rebuild_every=7, alternate_sort=True)
+    graph = cref.load("cuda:0", settled_state, use_graph=True, force_rebuild_every=7, alternate_sort=True)
     eager.run(500)
     graph.run(500)
     assert graph.rebuilds == eager.rebuilds > 70
@@ -53,7 +58,7 @@ def test_graph_capture_equals_eager(settled_state):
 
 def test_dt_change_reaches_the_captured_graph(settled_state):
     # dt lives in a device array: after set_dt the replayed graph uses the new value.
-    sim = _load("cuda:0", settled_state)
+    sim = cref.load("cuda:0", settled_state)
     sim.run(100)
     t0 = sim.time
     sim.set_dt(0.5 * sim._dt_host)
@@ -61,16 +66,12 @@ def test_dt_change_reaches_the_captured_graph(settled_state):
     assert sim.time - t0 == pytest.approx(100 * sim._dt_host, rel=1e-12)
 
 
-def test_coarse_graining_same_on_cpu_and_cuda(settled_state):
+def test_coarse_graining_same_on_cpu_and_cuda(ref):
     # the coarse-graining kernels in float64 give the same fields on both devices (1e-12 relative)
     from warpdem.coarse import Grid, coarse_grain
 
-    sim = _load("cpu", settled_state)
-    rec = sim.record_step()
-    x = sim.positions()
-    r = sim.model.particle_radius_host
-    grid = Grid((-5e-3, -5e-3, 0.0), (5e-3, 5e-3, 0.02), (6, 6, 12))
-    a = coarse_grain(x, r, rec, grid, 4e-3, device="cpu")
-    b = coarse_grain(x, r, rec, grid, 4e-3, device="cuda:0")
+    rec = cref.section(ref, "rec")
+    b = coarse_grain(ref["x_rec"], ref["radius"], rec, Grid(*cref.GRID), cref.COARSE_WIDTH, device="cuda:0")
     for k in ("stress", "volume_fraction", "pressure"):
-        np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-12 * np.abs(a[k]).max())
+        a = ref[f"field/{k}"]
+        np.testing.assert_allclose(b[k], a, rtol=1e-12, atol=1e-12 * np.abs(a).max())

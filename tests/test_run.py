@@ -174,7 +174,7 @@ def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
     shutil.copy(tiny_run["out"] + ".ckpt", str(out) + ".ckpt")
     r = subprocess.run([sys.executable, "-m", "warpdem", "run", str(changed), "-o", str(out), "--resume", "--device", "cpu"],
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == 2 and "the scenario differs" in r.stderr
+    assert r.returncode == 2 and "the scenario differs" in r.stderr and "stirrer.rate" in r.stderr
     i = subprocess.run([sys.executable, "-m", "warpdem", "info", tiny_run["out"]], capture_output=True, text=True, timeout=120)
     assert i.returncode == 0 and "status: complete" in i.stdout and "drag_stationary" in i.stdout
 
@@ -196,6 +196,39 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
     assert os.path.exists(str(out) + ".ckpt")
     with h5py.File(out) as h:
         assert h.attrs["status"].startswith("failed") and "max_overlap_fraction" in h.attrs["status"]
+    # the stop threshold is one of the keys a resume may change: with it raised the run goes on
+    data["engine"] = {"max_overlap_fraction": 0.1}
+    path.write_text(yaml.safe_dump(data))
+    p = subprocess.Popen([sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--resume", "--device", "cpu"],
+                         stderr=subprocess.PIPE, text=True)
+    lines = []
+    try:
+        for line in p.stderr:
+            lines.append(line)
+            if line.startswith("[1 pour_below] t ="):  # stepping again, past the step that stopped it
+                break
+    finally:
+        p.kill()
+        p.wait()
+    text = "".join(lines)
+    assert "resuming with engine.max_overlap_fraction: 0.0001 -> 0.1" in text and "resumed from" in text, text[-2000:]
+    assert lines[-1].startswith("[1 pour_below] t =")
+    with h5py.File(out) as h:
+        assert "engine.max_overlap_fraction: 0.0001 -> 0.1" in h.attrs["resume_changes"]
+
+
+def test_scenario_changes_a_resume_may_make():
+    from warpdem.runner import scenario_changes
+
+    old = json.dumps({"beads": {"E": 5e6, "d": 2e-3}, "engine": {"max_overlap_fraction": 0.1, "skin": 0.2}, "output": {"progress_every_seconds": 5}})
+    new = json.loads(old)
+    new["engine"]["max_overlap_fraction"] = 0.3
+    new["output"]["progress_every_seconds"] = 30
+    assert scenario_changes(old, json.dumps(new)) == ([], ["engine.max_overlap_fraction: 0.1 -> 0.3", "output.progress_every_seconds: 5 -> 30"])
+    new["beads"]["E"] = 5e7
+    new["engine"]["skin"] = 0.3
+    blocking, _ = scenario_changes(old, json.dumps(new))
+    assert blocking == ["beads.E", "engine.skin"]
 
 
 def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp_path):

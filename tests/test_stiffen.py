@@ -107,7 +107,7 @@ def test_gravity_and_material_setters_reach_a_captured_graph(device):
 
 
 @pytest.fixture(scope="module")
-def stiffened(tmp_path_factory):
+def stiffened(tmp_path_factory, device):
     """scenarios/small/tiny.yaml filled at E / 20 and stiffened, stopped before rotating."""
     import yaml
 
@@ -117,7 +117,7 @@ def stiffened(tmp_path_factory):
     data["fill"] = {"E_during_fill": 5e6, "mu_during_pour": 0.0}
     path = tmp_path_factory.mktemp("stiffen") / "tiny_stiff.yaml"
     path.write_text(yaml.safe_dump(data))
-    run = Runner(Scenario.from_yaml(str(path)), str(path.with_suffix(".h5")), device="cpu")
+    run = Runner(Scenario.from_yaml(str(path)), str(path.with_suffix(".h5")), device=device)
     run._write_header()
     out = {}
     for stage in ("pour_below", "place_cylinder", "pour_above", "settle"):

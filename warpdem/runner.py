@@ -48,6 +48,32 @@ TIMESERIES = [
     "contacts", "contacts_particle", "contacts_wall", "contacts_mesh", "floor_load", "wall_load", "wall_torque_z",
     "angular_momentum_z",
 ]
+# keys a resumed run may change: stop thresholds and reporting cadence, not the physics (a run
+# stopped by a transient overlap can go on with a raised engine.max_overlap_fraction)
+RESUME_MAY_CHANGE = (("engine", "max_overlap_fraction"), ("engine", "check_every"), ("output", "progress_every_seconds"),
+                     ("output", "checkpoint_every_seconds"), ("output", "checkpoint_every_steps"))
+
+
+def scenario_changes(old_text: str, new_text: str) -> tuple[list[str], list[str]]:
+    """(keys that differ and forbid a resume, allowed changes as 'key: old -> new')."""
+    old, new = json.loads(old_text), json.loads(new_text)
+    allowed = []
+    for sec, key in RESUME_MAY_CHANGE:
+        a, b = old.get(sec, {}).pop(key, None), new.get(sec, {}).pop(key, None)
+        if a != b:
+            allowed.append(f"{sec}.{key}: {a} -> {b}")
+    blocking = []
+    for sec in sorted(set(old) | set(new)):
+        a, b = old.get(sec), new.get(sec)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            blocking += [f"{sec}.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+        else:
+            blocking.append(sec)
+    return blocking, allowed
+
+
 TIMESERIES_UNITS = {
     "step": "-", "stage": "0 pour_below, 1 place_cylinder, 2 pour_above, 3 settle (and stiffen), 4 rotate", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
     "force_y": "N", "force_z": "N", "kinetic_energy": "J", "contacts": "-", "contacts_particle": "-", "contacts_wall": "-",
@@ -372,8 +398,12 @@ class Runner:
             raise ConfigError([f"--resume: no checkpoint {self.ckpt!r} next to the output; start without --resume"])
         with np.load(self.ckpt, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            if meta["scenario"] != self.scn.to_text():
-                raise ConfigError([f"--resume: the scenario differs from the one in {self.ckpt!r}; resume with the same file or start anew"])
+            blocking, allowed = scenario_changes(meta["scenario"], self.scn.to_text())
+            if blocking:
+                raise ConfigError([f"--resume: the scenario differs from the one in {self.ckpt!r} in {', '.join(blocking[:8])}; "
+                                   f"resume with the same file (only {', '.join('.'.join(k) for k in RESUME_MAY_CHANGE)} may change) or start anew"])
+            for change in allowed:
+                self.log.info(f"resuming with {change}")
             # the stage first: _make_sim sets the pour friction from it
             self.meta = {k: meta[k] for k in ("stage", "entered", "stage_t0", "stage_step0", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
             self.sim = self._make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]))
@@ -385,6 +415,9 @@ class Runner:
                 for name in list(h["snapshots"].keys()):
                     if int(name) >= self.meta["snapshot_index"]:
                         del h["snapshots"][name]
+                if allowed:  # the output records the settings it now runs with, and what changed
+                    h.attrs["scenario"] = self.scn.to_text()
+                    h.attrs["resume_changes"] = json.dumps(json.loads(h.attrs.get("resume_changes", "[]")) + allowed)
         except OSError:
             self.log.info(f"output {self.output!r} was unreadable: rewritten from the checkpoint (its snapshots are lost)")
             self._write_header()

@@ -33,9 +33,9 @@ ERROR_TEXT = {
     4: "a particle touches more mesh features than max_mesh_contacts = {max_mesh_contacts} (mesh contact history capacity): raise SimulationConfig.max_mesh_contacts",
     5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
     6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
-    7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load, or beads inserted overlapping",
+    7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load (soft beads pinched by a moving mesh reach it transiently), or beads inserted overlapping; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
     9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall",
-    10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it",
+    10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
     8: "a recorded step found more contacts than max_recorded_contacts = {max_recorded_contacts}: raise SimulationConfig.max_recorded_contacts",
 }
 
@@ -180,6 +180,8 @@ class Simulation:
         self.dt = wp.array([float(dt)], dtype=wp.float64, device=dev)
         self._dt_host = float(dt)
         self.flags = wp.zeros(dem.NUM_FLAGS, dtype=wp.int32, device=dev)
+        # capture_if takes a one-element condition; outside a graph on CUDA it reads it back
+        self._rebuild_flag = self.flags[dem.FLAG_REBUILD : dem.FLAG_REBUILD + 1]
         self.rebuild_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self.sort_reverse = wp.zeros(1, dtype=wp.int32, device=dev)
         self.x_at_build = wp.zeros(n, dtype=wp.vec3d, device=dev)
@@ -386,7 +388,7 @@ class Simulation:
         self._launch("clock")
         self._launch("vertices")
         self._launch("begin")
-        wp.capture_if(self.flags, on_true=self._rebuild)
+        wp.capture_if(self._rebuild_flag, on_true=self._rebuild)
         if force_launches is None:
             self._forces()
         else:

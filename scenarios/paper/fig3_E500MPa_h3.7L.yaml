@@ -16,4 +16,5 @@ time_step: {rayleigh_fraction: 0.15}
 fill: {packing_fraction: 0.63, mu_during_pour: 0.0}
 settle: {max_time: 3.0}
 output: {timeseries_every: 1000, snapshot_every_turns: 0.5, checkpoint_every_seconds: 300}
-engine: {check_every: 500}
+# a rigid stirrer driven at a set speed can pinch a bead transiently beyond the 0.1 d default
+engine: {check_every: 500, max_overlap_fraction: 0.3}

@@ -8,3 +8,6 @@ stirrer: {length: 0.016, diameter: 0.00533, depth: 0.020, rate: 1.0, turns: 1.0}
 fill: {mu_during_pour: 0.0}
 settle: {max_time: 0.3}
 output: {timeseries_every: 100, snapshot_every_turns: 0.5, checkpoint_every_seconds: 120}
+# a rigid stirrer driven at a set speed can pinch a soft bead transiently beyond the 0.1 d
+# default (seen on a GPU-filled bed of this scenario: 0.103 d at 0.05 turn, then back)
+engine: {max_overlap_fraction: 0.3}
