@@ -1,11 +1,12 @@
 # GPU study run (issue 6): the paper's set-up (Guillard, Forterre & Pouliquen, PRE 91, 022201, 2015)
 # at full size (d = 1.5 mm, container 50 d x 130 d, L = 20 d, L/D = 6, 832 triangles, 0.5 turn/s),
-# with fewer turns than the paper's 20 to fit the GPU budget (see docs/reproduction.md).
+# with one turn instead of the paper's 20 to fit the GPU budget (see docs/reproduction.md);
+# the stationary window is the second half turn.
 name: study_E5MPa_h3.9L
 seed: 1
 beads: {d: 1.5e-3, density: 2500.0, E: 5e+06, nu: 0.45, e: 0.6, mu: 0.5}
 container: {diameter: 0.075, height: 0.195}
-stirrer: {length: 0.030, diameter: 0.005, facets: 32, segments: 12, depth: 0.117, rate: 0.5, turns: 2.0}
+stirrer: {length: 0.030, diameter: 0.005, facets: 32, segments: 12, depth: 0.117, rate: 0.5, turns: 1.0}
 time_step: {rayleigh_fraction: 0.15}
 fill: {packing_fraction: 0.63, mu_during_pour: 0.0}
 settle: {max_time: 0.4}
