@@ -207,14 +207,18 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
             lines.append(line)
             if line.startswith("[1 pour_below] t ="):  # stepping again, past the step that stopped it
                 break
+        p.send_signal(signal.SIGINT)  # Ctrl-C: exit status 130, the output says so, the checkpoint stays
+        assert p.wait(timeout=120) == 130
     finally:
         p.kill()
         p.wait()
     text = "".join(lines)
     assert "resuming with engine.max_overlap_fraction: 0.0001 -> 0.1" in text and "resumed from" in text, text[-2000:]
     assert lines[-1].startswith("[1 pour_below] t =")
+    assert os.path.exists(str(out) + ".ckpt")
     with h5py.File(out) as h:
         assert "engine.max_overlap_fraction: 0.0001 -> 0.1" in h.attrs["resume_changes"]
+        assert h.attrs["status"] == "interrupted"
 
 
 def test_scenario_changes_a_resume_may_make():

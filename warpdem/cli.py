@@ -87,6 +87,9 @@ def main(argv=None) -> int:
         except SimulationError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
     if args.command == "demo":
         import warp as wp  # noqa: PLC0415
 

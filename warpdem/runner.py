@@ -489,6 +489,13 @@ class Runner:
                 self._flush(status=f"failed: {exc}")
             self.log.info(f"stopped: the last checkpoint ({self.ckpt}) is kept; output so far in {self.output}")
             raise
+        except KeyboardInterrupt:
+            # the interrupt may land between two launches of a step: no checkpoint of this state,
+            # the time series so far goes to the output and --resume starts from the last checkpoint
+            if self.sim is not None:
+                self._flush(status="interrupted")
+            self.log.info(f"interrupted: the last checkpoint ({self.ckpt}) is kept (--resume continues from it); output so far in {self.output}")
+            raise
         self._flush(status="complete")
         return dict(self.meta["summary"])
 

@@ -36,4 +36,9 @@ for name in "$@"; do
   python3 -m warpdem reduce "$out" "$OUT/results/$name.h5" \
     && python3 -m warpdem info "$OUT/results/$name.h5" | head -30
 done
+# unfinished runs: their time series so far (resumable later from $WORK on a warm machine)
+for name in "$@"; do
+  out="$WORK/$name.h5"
+  [ -f "$out.done" ] || [ ! -f "$out" ] || python3 -m warpdem reduce "$out" "$OUT/results/partial_$name.h5" 2>&1 | tail -1
+done
 ls -la "$OUT/results"
