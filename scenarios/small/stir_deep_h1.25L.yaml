@@ -9,5 +9,5 @@ fill: {mu_during_pour: 0.0}
 settle: {max_time: 0.3}
 output: {timeseries_every: 100, snapshot_every_turns: 0.5, checkpoint_every_seconds: 120}
 # a rigid stirrer driven at a set speed can pinch a soft bead transiently beyond the 0.1 d
-# default (seen on a GPU-filled bed of this scenario: 0.103 d at 0.05 turn, then back)
+# default (seen on a GPU-filled bed of stir_deep.yaml: 0.103 d at 0.05 turn, then back)
 engine: {max_overlap_fraction: 0.3}
