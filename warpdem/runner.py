@@ -552,7 +552,9 @@ class Runner:
         settled = self._settle_until(3, 0.0, "4 settle")
         summ = self.meta["summary"]
         summ.update(self._measure_bed(), settled=bool(settled), depth_requested=self.r["stirrer"]["depth"])
-        self.log.info(f"[4 settle] free surface at {summ['free_surface_height']:.4g} m, packing fraction {summ['packing_fraction']:.3f} (bulk), "
+        bulk = summ["packing_fraction"]
+        bulk = f"{bulk:.3f} (bulk)" if math.isfinite(bulk) else "n/a in bulk (less than 4 d of bed outside the stirrer's band)"
+        self.log.info(f"[4 settle] free surface at {summ['free_surface_height']:.4g} m, packing fraction {bulk}, "
                       f"{summ['packing_fraction_global']:.3f} (global), axis depth h = {summ['depth']:.4g} m "
                       f"(requested {self.r['stirrer']['depth']:g}), h/L = {summ['depth_over_L']:.2f}")
 
