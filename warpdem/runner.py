@@ -415,6 +415,10 @@ class Runner:
                 for name in list(h["snapshots"].keys()):
                     if int(name) >= self.meta["snapshot_index"]:
                         del h["snapshots"][name]
+                here = f"{self.device} ({self.device.name})"
+                if h.attrs.get("device") != here:  # resumed elsewhere: say where each part ran
+                    h.attrs["resumed_on"] = json.dumps(json.loads(h.attrs.get("resumed_on", "[]")) + [f"step {self.sim.step_count}: {here}"])
+                    h.attrs["device"] = here
                 if allowed:  # the output records the settings it now runs with, and what changed
                     h.attrs["scenario"] = self.scn.to_text()
                     h.attrs["resume_changes"] = json.dumps(json.loads(h.attrs.get("resume_changes", "[]")) + allowed)
