@@ -236,15 +236,15 @@ def main():
     skins = [float(k) for k in args.skins.split(",")]
     for n in sizes:
         run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
-        start = run.sim.get_state() if len(skins) > 1 else None
+        # the settled state, before any stirring, for the rows with another skin than the
+        # runner's default 0.2 d: the same packing and history in a new simulation
+        start = run.sim.get_state() if skins != [0.2] else None
         for k, skin in enumerate(skins):
-            if k > 0 or skin != 0.2:  # the runner's sim has the default skin, 0.2 d
-                # the same packing and history in a simulation with another skin
+            if k > 0 or skin != 0.2:
                 run.r["engine"]["skin"] = skin * run.d
-                x0 = start["particle_x"] if start is not None else run.sim.get_state()["particle_x"]
-                st = start if start is not None else run.sim.get_state()
+                x0 = start["particle_x"]
                 run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
-                run.sim.load_state(st)
+                run.sim.load_state(start)
             rows.append(time_stirring(run, how, skin, args, dev))
             if args.json:
                 with open(args.json, "w") as fh:
