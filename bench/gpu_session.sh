@@ -7,8 +7,11 @@
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
+#   ensemble  the stirring of .devwarp/sd_resume/ resumed on cuda:0 with one bead displaced by
+#             1e-9 d, seeds 1-4 (bench/chaos_spread.py): the GPU's spread of the drag, against
+#             the CPU's in bench/RESULTS.md (issue 5's "same mean drag")
 #   suite     the engine tests on cuda:0
-#   bash bench/gpu_session.sh parity bench stirdeep suite
+#   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
 # Run after `source .devwarp/warp-env ...` (../shared/device/README.md).
 set -u
 OUT=${OUT:-/tmp/out}
@@ -38,10 +41,15 @@ for part in "$@"; do
           --device cuda:0 2>&1 | tee "$OUT/stir_deep_resumed_gpu.log" | tail -3
         cp /tmp/sd_resume/stir_deep_gpu.h5 "$OUT/stir_deep_resumed_gpu.h5"
       fi ;;
+    ensemble)
+      for seed in ${SEEDS:-1 2 3 4}; do
+        timeout ${RUN_SECONDS:-120} python3 bench/chaos_spread.py scenarios/small/stir_deep.yaml .devwarp/sd_resume --seed $seed \
+          --device cuda:0 2>>"$OUT/chaos_gpu.err" | tee -a "$OUT/chaos_gpu.jsonl"
+      done ;;
     suite)
       WARPDEM_TEST_DEVICE=cuda:0 timeout ${SUITE_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider \
         tests/test_contact_law.py tests/test_precision.py tests/test_incline.py tests/test_packing.py tests/test_impacts.py \
         tests/test_stiffen.py tests/test_mesh_contacts.py 2>&1 | tee "$OUT/pytest_cuda_suite.log" | tail -8 ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench skins stirdeep suite)" ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench skins stirdeep ensemble suite)" ;;
   esac
 done
