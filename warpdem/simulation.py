@@ -34,7 +34,7 @@ ERROR_TEXT = {
     5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
     6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
     7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load (soft beads pinched by a moving mesh reach it transiently), or beads inserted overlapping; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
-    9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall",
+    9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
     10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
     8: "a recorded step found more contacts than max_recorded_contacts = {max_recorded_contacts}: raise SimulationConfig.max_recorded_contacts",
 }
