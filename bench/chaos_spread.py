@@ -24,7 +24,7 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from warpdem.runner import Log, Runner  # noqa: E402
+from warpdem.runner import ROW_STAGE, Log, Runner  # noqa: E402
 from warpdem.scenario import Scenario  # noqa: E402
 
 
@@ -60,7 +60,7 @@ def main():
     summ = run.run(resume=True)
     turns = np.asarray(run.rows["turns"])
     drag = np.asarray(run.rows["drag_force"])
-    rot = np.asarray(run.rows["stage"]) == 4
+    rot = np.asarray(run.rows["stage"]) == ROW_STAGE["rotate"]
     print(json.dumps({"seed": args.seed, "device": args.device, "drag_turn_mean": float(drag[rot].mean()),
                       "drag_first_half_turn": summ["drag_first_half_turn"], "drag_stationary": summ["drag_stationary"],
                       "drag_first_half_turn_dimensionless": summ["drag_first_half_turn_dimensionless"],

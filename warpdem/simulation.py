@@ -26,6 +26,8 @@ from .errors import ConfigError, SimulationError
 from .kernels import dem
 from .model import Model
 
+# the overlap stops (7, 9, 10): where the limit is set, and that a stopped run can go on
+_RAISE_OVERLAP = "; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value"
 ERROR_TEXT = {
     1: "a particle has more neighbours within r_i + r_j + skin than max_neighbors = {max_neighbors}: raise SimulationConfig.max_neighbors (or lower skin)",
     2: "a particle is within r + skin of more triangles than max_mesh_candidates = {max_mesh_candidates}: raise SimulationConfig.max_mesh_candidates",
@@ -33,9 +35,9 @@ ERROR_TEXT = {
     4: "a particle touches more mesh features than max_mesh_contacts = {max_mesh_contacts} (mesh contact history capacity): raise SimulationConfig.max_mesh_contacts",
     5: "a position or velocity became NaN or infinite: the time step is probably too large for the stiffness (try a smaller dt)",
     6: "a particle left the domain {domain}: check the walls, or enlarge SimulationConfig.domain",
-    7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load (soft beads pinched by a moving mesh reach it transiently), or beads inserted overlapping; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
-    9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
-    10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value",
+    7: "a bead-bead overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the pair's diameter: dt too large for the impact speeds, beads too soft for the load (soft beads pinched by a moving mesh reach it transiently), or beads inserted overlapping" + _RAISE_OVERLAP,
+    9: "a bead-wall overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: dt too large, beads too soft for the load, or a bead pushed through a wall" + _RAISE_OVERLAP,
+    10: "a bead-mesh overlap exceeded max_overlap_fraction = {max_overlap_fraction} of the bead diameter: beads jammed against the moving mesh (too soft, or the mesh too fast), or a bead pushed through it" + _RAISE_OVERLAP,
     8: "a recorded step found more contacts than max_recorded_contacts = {max_recorded_contacts}: raise SimulationConfig.max_recorded_contacts",
 }
 
