@@ -8,7 +8,7 @@
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
 #   ensemble  the stirring of .devwarp/sd_resume/ resumed on cuda:0 with one bead displaced by
-#             1e-9 d, seeds 1-4 (bench/chaos_spread.py): the GPU's spread of the drag, against
+#             1e-9 d, seeds $SEEDS (default 1-4) side by side (bench/chaos_spread.py): the GPU's spread of the drag, against
 #             the CPU's in bench/RESULTS.md (issue 5's "same mean drag")
 #   suite     the engine tests on cuda:0
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -42,10 +42,13 @@ for part in "$@"; do
         cp /tmp/sd_resume/stir_deep_gpu.h5 "$OUT/stir_deep_resumed_gpu.h5"
       fi ;;
     ensemble)
+      # the seeds run side by side: a 4,888-bead run leaves the card mostly idle
       for seed in ${SEEDS:-1 2 3 4}; do
         timeout ${RUN_SECONDS:-120} python3 bench/chaos_spread.py scenarios/small/stir_deep.yaml .devwarp/sd_resume --seed $seed \
-          --device cuda:0 2>>"$OUT/chaos_gpu.err" | tee -a "$OUT/chaos_gpu.jsonl"
-      done ;;
+          --device cuda:0 2>"$OUT/chaos_gpu_$seed.err" > "$OUT/chaos_gpu_$seed.json" &
+      done
+      wait
+      cat "$OUT"/chaos_gpu_*.json | tee -a "$OUT/chaos_gpu.jsonl" ;;
     suite)
       WARPDEM_TEST_DEVICE=cuda:0 timeout ${SUITE_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider \
         tests/test_contact_law.py tests/test_precision.py tests/test_incline.py tests/test_packing.py tests/test_impacts.py \

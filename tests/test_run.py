@@ -27,6 +27,7 @@ def _tiny(tmp_path, **output):
     with open(TINY) as fh:
         data = yaml.safe_load(fh)
     data["output"].update(output)
+    data.setdefault("fill", {})["walls_mu_during_fill"] = 0.0  # as the study runs: restored at the rotation
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -121,6 +122,20 @@ def test_weight_carried_before_rotation(tiny_run):
     assert load == pytest.approx(weight, rel=5e-3)
 
 
+def test_frictionless_wall_fill_then_friction(tiny_run):
+    # fill.walls_mu_during_fill = 0: the side wall's normal is radial (n_z = 0 exactly) and a
+    # frictionless contact has no tangential force, so the side wall carries exactly none of the
+    # weight in every fill row; walls.mu = 0.5 is back when the rotation starts, and the stirred
+    # beads then load the side wall vertically (measured: |wall_load| up to 0.06 W).
+    with h5py.File(tiny_run["out"]) as h:
+        ts = h["timeseries"]
+        stage, wall = ts["stage"][:], ts["wall_load"][:]
+        n = int(h.attrs["bead_count"])
+    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * 9.81
+    assert np.all(wall[stage < 4] == 0.0)
+    assert np.abs(wall[stage == 4]).max() > 1e-3 * weight
+
+
 def test_kill_and_resume_is_bitwise(tiny_run, tmp_path):
     # A subprocess is killed (SIGKILL) after its second checkpoint, resumed with --resume, and
     # its time series and drag summary equal the uninterrupted run bitwise (CPU kernels are serial).
@@ -158,6 +173,28 @@ def test_kill_and_resume_is_bitwise(tiny_run, tmp_path):
         assert sorted(b["snapshots"].keys()) == sorted(a["snapshots"].keys())
         np.testing.assert_array_equal(b["snapshots/3/positions"][:], a["snapshots/3/positions"][:])
     assert stage in ("pour_below", "place_cylinder", "pour_above", "settle", "rotate")
+
+
+def test_max_wall_pauses_with_a_checkpoint_and_resumes_bitwise(tiny_run, tmp_path):
+    # `--max-wall` stops at the first step boundary past the budget with a fresh checkpoint
+    # (exit code 3, status "paused"); a resume under the same budget pauses again further on,
+    # and the rows so far equal the uninterrupted run's first rows bitwise.
+    path = _tiny(tmp_path, checkpoint_every_steps=CKPT_STEPS, vtk=True)
+    out = str(tmp_path / "paused.h5")
+    cmd = [sys.executable, "-m", "warpdem", "run", str(path), "-o", out, "--device", "cpu", "--max-wall", "2"]
+    steps = []
+    for extra in ([], ["--resume"]):
+        r = subprocess.run(cmd + extra, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 3, r.stderr[-2000:]
+        assert "--resume" in r.stderr
+        with h5py.File(out) as h:
+            assert h.attrs["status"] == "paused"
+            steps.append(int(h["timeseries/step"][-1]))
+    assert steps[1] > steps[0] > 0
+    with h5py.File(tiny_run["out"]) as a, h5py.File(out) as b:
+        n = len(b["timeseries/step"])
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:n], err_msg=k)
 
 
 def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):

@@ -22,6 +22,8 @@ def main(argv=None) -> int:
     r.add_argument("-o", "--output", default=None, help="output HDF5 file (default: <scenario name>.h5)")
     r.add_argument("--device", default=None, help="cpu or cuda:0 (default: Warp's default device)")
     r.add_argument("--resume", action="store_true", help="continue from <output>.ckpt")
+    r.add_argument("--max-wall", type=float, default=None, metavar="SECONDS",
+                   help="stop after this much wall-clock time with a fresh checkpoint (exit code 3; --resume continues)")
     i = sub.add_parser("info", help="summarise an output file")
     i.add_argument("file")
     a = sub.add_parser("analyze", help="coarse-grained stress and volume fraction averaged over snapshots")
@@ -74,7 +76,10 @@ def main(argv=None) -> int:
 
             scn = Scenario.from_yaml(args.scenario)
             out = args.output or scn.resolved["name"] + ".h5"
-            summary = scn.run(out, device=args.device, resume=args.resume)
+            summary = scn.run(out, device=args.device, resume=args.resume, max_wall=args.max_wall)
+            if summary.get("paused"):
+                print(f"paused: {out} and {out}.ckpt written; continue with: warpdem run {args.scenario} -o {out} --resume", file=sys.stderr)
+                return 3
             print(f"wrote {out}")
             for k in ("bead_count", "packing_fraction", "free_surface_height", "depth_over_L", "drag_first_half_turn", "drag_stationary",
                       "drag_first_half_turn_dimensionless", "drag_stationary_dimensionless"):

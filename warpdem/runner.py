@@ -74,6 +74,10 @@ def scenario_changes(old_text: str, new_text: str) -> tuple[list[str], list[str]
     return blocking, allowed
 
 
+class _Paused(Exception):
+    """The wall-clock budget (max_wall) is spent; raised right after a checkpoint."""
+
+
 TIMESERIES_UNITS = {
     "step": "-", "stage": "0 pour_below, 1 place_cylinder, 2 pour_above, 3 settle (and stiffen), 4 rotate", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
     "force_y": "N", "force_z": "N", "kinetic_energy": "J", "contacts": "-", "contacts_particle": "-", "contacts_wall": "-",
@@ -108,7 +112,11 @@ class Log:
 
 
 class Runner:
-    def __init__(self, scenario: Scenario, output: str, device=None, log: Log | None = None):
+    def __init__(self, scenario: Scenario, output: str, device=None, log: Log | None = None, max_wall: float | None = None):
+        if max_wall is not None and not max_wall > 0:
+            raise ConfigError([f"max_wall = {max_wall!r}: the wall-clock budget must be > 0 s"])
+        self.stop_at = None if max_wall is None else time.monotonic() + max_wall
+        self.max_wall = max_wall
         self.scn = scenario
         self.r = scenario.resolved
         self.der = self.r["derived"]
@@ -163,7 +171,13 @@ class Runner:
         sim = Simulation(b.finalize(self.device), dt=self._stage_dt(), config=cfg)
         if self._pour_friction():
             sim.set_pair(self.bead, self.bead, mu=self.r["fill"]["mu_during_pour"])
+        if self._fill_wall_friction():
+            sim.set_pair(self.bead, self.wall, mu=self.r["fill"]["walls_mu_during_fill"])
         return sim
+
+    def _fill_wall_friction(self) -> bool:
+        """Whether the container's friction is fill.walls_mu_during_fill now (stages 1-5)."""
+        return self.r["fill"]["walls_mu_during_fill"] is not None and self.meta["stage"] in FILL_STAGES + ("stiffen",)
 
     def _pour_friction(self) -> bool:
         """Whether bead-bead friction is fill.mu_during_pour now (stages 1-3). With a soft fill,
@@ -390,8 +404,11 @@ class Runner:
         due = time.monotonic() - self._last_ckpt_wall >= out["checkpoint_every_seconds"]
         if out["checkpoint_every_steps"]:
             due |= self.sim.step_count - self._last_ckpt_step >= out["checkpoint_every_steps"]
-        if due:
+        pause = self.stop_at is not None and time.monotonic() >= self.stop_at
+        if due or pause:
             self._checkpoint()
+        if pause:
+            raise _Paused()
 
     def _resume(self):
         if not os.path.exists(self.ckpt):
@@ -493,6 +510,11 @@ class Runner:
                 self._flush(status=f"failed: {exc}")
             self.log.info(f"stopped: the last checkpoint ({self.ckpt}) is kept; output so far in {self.output}")
             raise
+        except _Paused:
+            self._flush(status="paused")
+            self.log.info(f"paused after the wall-clock budget of {self.max_wall:g} s at step {self.sim.step_count} (stage {self.meta['stage']}): "
+                          f"checkpoint {self.ckpt} written, --resume continues from it")
+            return dict(self.meta["summary"], paused=True)
         except KeyboardInterrupt:
             # the interrupt may land between two launches of a step: no checkpoint of this state,
             # the time series so far goes to the output and --resume starts from the last checkpoint
@@ -609,6 +631,14 @@ class Runner:
         omega = self.der["omega"]
         turns = self.r["stirrer"]["turns"]
         if self.meta["t_rot0"] is None:
+            if self.r["fill"]["walls_mu_during_fill"] is not None:
+                # the bed is at rest: the restored friction starts from unstretched springs,
+                # so the weight stays on the floor until the stirring moves beads along the wall
+                sim.set_pair(self.bead, self.wall, mu=self.r["walls"]["mu"])
+                wf, (fm, _) = sim.wall_forces(), sim.mesh_force_torque(0)
+                weight = sim.model.particle_count * self.der["bead_mass"] * 9.81
+                self.log.info(f"[5 rotate] wall friction {self.r['fill']['walls_mu_during_fill']:g} -> {self.r['walls']['mu']:g} (walls.mu); "
+                              f"the floor carries {-wf[0, 2] / weight:.3f} W, the side wall {-wf[1, 2] / weight:.3f} W, the stirrer {-fm[2] / weight:.3f} W")
             sim.set_mesh_motion(0, omega=omega)
             self.meta["t_rot0"] = sim.time
             self.meta["next_snapshot_turn"] = 0.0
@@ -678,9 +708,11 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
-def run_scenario(scenario: Scenario, output: str, device=None, resume=False, log=None) -> dict:
-    """Run a scenario to the end, writing `output` (HDF5). Returns the summary numbers."""
-    return Runner(scenario, output, device=device, log=log).run(resume=resume)
+def run_scenario(scenario: Scenario, output: str, device=None, resume=False, log=None, max_wall=None) -> dict:
+    """Run a scenario to the end, or until `max_wall` seconds of wall clock have passed (then it
+    checkpoints and returns with summary["paused"] = True), writing `output` (HDF5). Returns the
+    summary numbers."""
+    return Runner(scenario, output, device=device, log=log, max_wall=max_wall).run(resume=resume)
 
 
 def open_output(path: str, mode: str = "r"):

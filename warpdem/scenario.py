@@ -86,6 +86,10 @@ SCHEMA = {
         "lattice_spacing": Key(float, 1.2, 1.05, 3.0, unit="d", doc="spacing of the insertion lattice"),
         "jitter": Key(float, 0.02, 0.0, 0.02, unit="d", doc="random displacement of inserted beads (keeps spacing - 2 jitter > 1)"),
         "mu_during_pour": Key(float, None, 0.0, 10.0, nullable=True, doc="bead-bead friction while pouring (stages 1-3; e.g. 0 for a dense bed), restored before settling (default: beads.mu)"),
+        "walls_mu_during_fill": Key(float, None, 0.0, 10.0, nullable=True,
+                                    doc="bead-wall friction of the container (floor and side wall) during stages 1-5, restored to walls.mu when the "
+                                        "rotation starts, with the bed at rest: 0 gives a bed whose weight rests on the floor (no Janssen "
+                                        "wall support, nor the reversed wall friction a pour or a soft fill leaves; docs/scenarios.md) (default: walls.mu)"),
         "E_during_fill": Key(float, None, RANGES["E"][0], RANGES["E"][1], unit="Pa", nullable=True,
                              doc="softer beads for stages 1-4 (all moduli scaled by E_during_fill / beads.E, dt by the square root of its inverse), "
                                  "then the stiffen stage restores E with gravity raised by the same factor, an exact static equivalent, and lowers it to g; "
@@ -321,11 +325,11 @@ class Scenario:
         mats.set_pair(bead, cyl, e=r["cylinder"]["e"], mu=r["cylinder"]["mu"])
         return mats, bead, wall, cyl
 
-    def run(self, output: str, device=None, resume: bool = False, log=None):
+    def run(self, output: str, device=None, resume: bool = False, log=None, max_wall: float | None = None):
         """Run all stages, writing `output` (HDF5); see warpdem.runner.run_scenario."""
         from .runner import run_scenario  # noqa: PLC0415
 
-        return run_scenario(self, output, device=device, resume=resume, log=log)
+        return run_scenario(self, output, device=device, resume=resume, log=log, max_wall=max_wall)
 
 
 def schema_markdown() -> str:

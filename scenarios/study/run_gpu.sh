@@ -18,8 +18,9 @@ for name in "$@"; do
   [ "$t" -lt 30 ] && { echo "study: no time left for $name"; break; }
   resume=""; [ -f "$out.ckpt" ] && resume="--resume"
   echo "study: $name ($t s left for it) $resume"
-  if timeout --signal=INT "$t" python3 -m warpdem run "scenarios/study/$name.yaml" -o "$out" --device cuda:0 $resume \
-      > "$WORK/$name.log" 2>&1; then
+  # --max-wall pauses with a fresh checkpoint (exit 3); the timeout is only a backstop
+  if timeout --signal=INT $(( t + 30 )) python3 -m warpdem run "scenarios/study/$name.yaml" -o "$out" --device cuda:0 $resume \
+      --max-wall "$t" >> "$WORK/$name.log" 2>&1; then
     touch "$out.done"
   fi
   tail -5 "$WORK/$name.log"
