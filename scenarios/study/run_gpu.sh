@@ -2,7 +2,7 @@
 # Run the study scenarios on the GPU machine within a wall-clock budget, resuming from the
 # checkpoints a previous call left in $WORK (same warm machine), then analyse the finished runs
 # on cuda:0 and write their reduced results (no snapshots) to $OUT/results/.
-#   DEADLINE=540 bash scenarios/study/run_gpu.sh study_E5MPa_h3.9L study_E50MPa_h3.9L ...
+#   DEADLINE=540 [ANALYSIS_RESERVE=60] [ANALYZE=0] bash scenarios/study/run_gpu.sh study_E5MPa_h3.9L study_E50MPa_h3.9L ...
 # Run after `source .devwarp/warp-env ...` (../shared/device/README.md).
 set -u
 OUT=${OUT:-/tmp/out}
@@ -31,7 +31,8 @@ for name in "$@"; do
   [ -f "$out.done" ] || continue
   [ -f "$OUT/results/$name.h5" ] && continue
   [ "$(left)" -lt 20 ] && break
-  for w in first-half-turn stationary; do
+  # ANALYZE=0: the drag only (the fields of the deep stiff run are the ones Figs. 5-7 need)
+  [ "${ANALYZE:-1}" = 0 ] || for w in first-half-turn stationary; do
     timeout $(( $(left) > 5 ? $(left) - 5 : 1 )) python3 -m warpdem analyze "$out" --window $w --device cuda:0 2>&1 | tail -2
   done
   python3 -m warpdem reduce "$out" "$OUT/results/$name.h5" \
