@@ -27,7 +27,7 @@ def _tiny(tmp_path, **output):
     with open(TINY) as fh:
         data = yaml.safe_load(fh)
     data["output"].update(output)
-    data.setdefault("fill", {})["walls_mu_during_fill"] = 0.0  # as the study runs: restored at the rotation
+    data.setdefault("fill", {})["side_wall_mu_during_fill"] = 0.0  # as the study runs: walls.mu at the rotation
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -122,39 +122,46 @@ def test_weight_carried_before_rotation(tiny_run):
     assert load == pytest.approx(weight, rel=5e-3)
 
 
-def test_frictionless_wall_fill_then_friction(tiny_run):
-    # fill.walls_mu_during_fill = 0: the side wall's normal is radial (n_z = 0 exactly) and a
+def test_frictionless_side_wall_fill_then_friction(tiny_run):
+    # fill.side_wall_mu_during_fill = 0: the side wall's normal is radial (n_z = 0 exactly) and a
     # frictionless contact has no tangential force, so the side wall carries exactly none of the
-    # weight in every fill row; walls.mu = 0.5 is back when the rotation starts, and the stirred
-    # beads then load the side wall vertically (measured: |wall_load| up to 0.06 W).
+    # weight until stage settle_wall gives it walls.mu = 0.5 (step side_wall_friction_from_step);
+    # from then on the settling creep and the stirring load it vertically.
     with h5py.File(tiny_run["out"]) as h:
         ts = h["timeseries"]
-        stage, wall = ts["stage"][:], ts["wall_load"][:]
+        step, wall = ts["step"][:], ts["wall_load"][:]
         n = int(h.attrs["bead_count"])
+        k = int(h.attrs["side_wall_friction_from_step"])
     weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * 9.81
-    assert np.all(wall[stage < 4] == 0.0)
-    assert np.abs(wall[stage == 4]).max() > 1e-3 * weight
+    assert 0 < k < step[-1]
+    assert np.all(wall[step <= k] == 0.0)
+    assert np.abs(wall[step > k]).max() > 1e-3 * weight
 
 
 def test_kill_and_resume_is_bitwise(tiny_run, tmp_path):
-    # A subprocess is killed (SIGKILL) after its second checkpoint, resumed with --resume, and
-    # its time series and drag summary equal the uninterrupted run bitwise (CPU kernels are serial).
+    # A subprocess is killed (SIGKILL) after a checkpoint more than half a turn into the
+    # rotation (the beads then lie where the stirrer's initial pose was: a resume must not check
+    # the set-up evaluation at that pose), resumed with --resume, and its time series and drag
+    # summary equal the uninterrupted run bitwise (CPU kernels are serial). The pause test below
+    # covers a stop during the fill.
     path = _tiny(tmp_path, checkpoint_every_steps=CKPT_STEPS, vtk=True)
     out = str(tmp_path / "killed.h5")
     cmd = [sys.executable, "-m", "warpdem", "run", str(path), "-o", out, "--device", "cpu"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     ckpt = out + ".ckpt"
-    seen = 0
     last = None
     deadline = time.time() + 600
     while time.time() < deadline and p.poll() is None:
-        if os.path.exists(ckpt):
-            m = os.path.getmtime(ckpt)
-            if m != last:
-                seen += 1
-                last = m
-            if seen >= 4:
+        if os.path.exists(ckpt) and os.path.getmtime(ckpt) != last:
+            last = os.path.getmtime(ckpt)
+            try:
+                with np.load(ckpt) as z:
+                    meta = json.loads(str(z["meta"]))
+                    t = float(z["exact/state.time"][0])
+            except (OSError, ValueError, KeyError):  # replaced while being read
+                continue
+            if meta["t_rot0"] is not None and t - meta["t_rot0"] > 0.5:  # 1 turn/s
                 break
         time.sleep(0.05)
     assert p.poll() is None, "the run ended before it could be killed"
@@ -172,7 +179,7 @@ def test_kill_and_resume_is_bitwise(tiny_run, tmp_path):
             assert b.attrs[k] == a.attrs[k]
         assert sorted(b["snapshots"].keys()) == sorted(a["snapshots"].keys())
         np.testing.assert_array_equal(b["snapshots/3/positions"][:], a["snapshots/3/positions"][:])
-    assert stage in ("pour_below", "place_cylinder", "pour_above", "settle", "rotate")
+    assert stage == "rotate"
 
 
 def test_max_wall_pauses_with_a_checkpoint_and_resumes_bitwise(tiny_run, tmp_path):

@@ -7,6 +7,8 @@ Stages (as in Guillard et al. 2015):
   3 pour_above      the remaining beads are inserted above and fall around the cylinder
   4 settle          until the mean kinetic energy per bead falls below settle.ke_per_bead;
                     then the free surface and packing fraction are measured
+    stiffen         (fill.E_during_fill only) back to beads.E under raised gravity, then g
+    settle_wall     (fill.side_wall_mu_during_fill only) the side wall gets walls.mu, settle again
   5 rotate          the stirrer turns about the vertical axis; drag F = 4 M / L, time series,
                     snapshots with the contact list
 Bead insertion happens between simulations (a new `Simulation` with the added beads, the
@@ -39,10 +41,11 @@ from .results import bin_width, binned, windows
 from .scenario import Scenario
 from .simulation import Simulation, SimulationConfig, subset_state
 
-STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "stiffen", "rotate", "done"]
+STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "stiffen", "settle_wall", "rotate", "done"]
 FILL_STAGES = ("pour_below", "place_cylinder", "pour_above", "settle")
-# the time series' stage column (stiffening is part of settling; rotate stays 4)
-ROW_STAGE = {"pour_below": 0, "place_cylinder": 1, "pour_above": 2, "settle": 3, "stiffen": 3, "rotate": 4}
+# the time series' stage column (stiffening and the settling with side-wall friction are part of
+# settling; rotate stays 4)
+ROW_STAGE = {"pour_below": 0, "place_cylinder": 1, "pour_above": 2, "settle": 3, "stiffen": 3, "settle_wall": 3, "rotate": 4}
 TIMESERIES = [
     "step", "stage", "time", "turns", "torque_z", "drag_force", "force_x", "force_y", "force_z", "kinetic_energy",
     "contacts", "contacts_particle", "contacts_wall", "contacts_mesh", "floor_load", "wall_load", "wall_torque_z",
@@ -79,7 +82,7 @@ class _Paused(Exception):
 
 
 TIMESERIES_UNITS = {
-    "step": "-", "stage": "0 pour_below, 1 place_cylinder, 2 pour_above, 3 settle (and stiffen), 4 rotate", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
+    "step": "-", "stage": "0 pour_below, 1 place_cylinder, 2 pour_above, 3 settle (and stiffen, settle_wall), 4 rotate", "time": "s", "turns": "turn", "torque_z": "N m", "drag_force": "N", "force_x": "N",
     "force_y": "N", "force_z": "N", "kinetic_energy": "J", "contacts": "-", "contacts_particle": "-", "contacts_wall": "-",
     "contacts_mesh": "-", "floor_load": "N", "wall_load": "N", "wall_torque_z": "N m", "angular_momentum_z": "kg m2/s",
 }
@@ -127,7 +130,7 @@ class Runner:
         b = self.r["beads"]
         self.d = b["d"]
         self.radius = 0.5 * self.d
-        self.mats, self.bead, self.wall, self.cyl = scenario.materials()
+        self.mats, self.bead, self.wall, self.cyl, self.floor = scenario.materials()
         self.stirrer = self._stirrer_mesh()
         eng = self.r["engine"]
         self.every = self.r["output"]["timeseries_every"]
@@ -154,9 +157,9 @@ class Runner:
             return m.transformed(translation=(0.0, 0.0, z))
         return capped_cylinder(0.5 * st["diameter"], st["length"], st["facets"], st["segments"], center=(0, 0, z), axis=(1, 0, 0), name="stirrer")
 
-    def _make_sim(self, positions, with_mesh, domain):
+    def _make_sim(self, positions, with_mesh, domain, restoring=False):
         b = ModelBuilder(self.mats)
-        b.add_plane((0, 0, 0), (0, 0, 1), self.wall)  # wall 0: floor
+        b.add_plane((0, 0, 0), (0, 0, 1), self.floor)  # wall 0: floor
         b.add_cylinder_wall((0, 0, 0), (0, 0, 1), self.der["container_radius"], self.wall, inside=True)  # wall 1: side
         if with_mesh:
             b.add_mesh(self.stirrer, self.cyl, pivot=(0, 0, self.der["axis_height"]), axis=(0, 0, 1), omega=0.0)
@@ -168,16 +171,17 @@ class Runner:
         self.with_mesh = with_mesh
         self.domain = domain
         self._scale_materials(self._stage_softness())
-        sim = Simulation(b.finalize(self.device), dt=self._stage_dt(), config=cfg)
+        sim = Simulation(b.finalize(self.device), dt=self._stage_dt(), config=cfg, check_initial=not restoring)
         if self._pour_friction():
             sim.set_pair(self.bead, self.bead, mu=self.r["fill"]["mu_during_pour"])
         if self._fill_wall_friction():
-            sim.set_pair(self.bead, self.wall, mu=self.r["fill"]["walls_mu_during_fill"])
+            sim.set_pair(self.bead, self.wall, mu=self.r["fill"]["side_wall_mu_during_fill"])
         return sim
 
     def _fill_wall_friction(self) -> bool:
-        """Whether the container's friction is fill.walls_mu_during_fill now (stages 1-5)."""
-        return self.r["fill"]["walls_mu_during_fill"] is not None and self.meta["stage"] in FILL_STAGES + ("stiffen",)
+        """Whether the side wall's friction is fill.side_wall_mu_during_fill now (stages 1-5)."""
+        # FILL_STAGES and stiffen: settle_wall, the stage after them, sets walls.mu
+        return self.r["fill"]["side_wall_mu_during_fill"] is not None and self.meta["stage"] in FILL_STAGES + ("stiffen",)
 
     def _pour_friction(self) -> bool:
         """Whether bead-bead friction is fill.mu_during_pour now (stages 1-3). With a soft fill,
@@ -197,7 +201,7 @@ class Runner:
     def _scale_materials(self, factor, sim=None):
         """Set beads, walls and cylinder to their scenario E times `factor` (rigid stays rigid),
         in the host table and, with `sim`, in its device tables."""
-        for k, key in ((self.bead, "beads"), (self.wall, "walls"), (self.cyl, "cylinder")):
+        for k, key in ((self.bead, "beads"), (self.wall, "walls"), (self.floor, "walls"), (self.cyl, "cylinder")):
             E = self.r[key]["E"] * factor
             if sim is not None:
                 sim.set_material(k, E=E)
@@ -383,6 +387,7 @@ class Runner:
     # ------------------------------------------------------------------ checkpoints
     def _checkpoint(self):
         sim = self.sim
+        sim.check()  # never checkpoint a state the device has flagged: the last good one stays
         order = np.argsort(sim.model.particle_id.numpy())
         meta = dict(self.meta, rng=self.rng.bit_generator.state, with_mesh=self.with_mesh, domain=self.domain,
                     n_beads=sim.model.particle_count, scenario=self.scn.to_text())
@@ -423,7 +428,7 @@ class Runner:
                 self.log.info(f"resuming with {change}")
             # the stage first: _make_sim sets the pour friction from it
             self.meta = {k: meta[k] for k in ("stage", "entered", "stage_t0", "stage_step0", "snapshot_index", "summary", "t_rot0", "next_snapshot_turn")}
-            self.sim = self._make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]))
+            self.sim = self._make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]), restoring=True)
             self.sim.restore_exact_state({k[6:]: z[k] for k in z.files if k.startswith("exact/")})
             self.rows = {k: z["ts/" + k].tolist() for k in TIMESERIES}
         self.rng.bit_generator.state = meta["rng"]
@@ -626,19 +631,38 @@ class Runner:
         self.log.info(f"[5 stiffen] free surface {summ['free_surface_height_soft']:.5g} -> {summ['free_surface_height']:.5g} m, packing fraction "
                       f"{summ['packing_fraction_soft']:.4f} -> {summ['packing_fraction']:.4f}, h/L = {summ['depth_over_L']:.3f}")
 
+    def _stage_settle_wall(self):
+        """With fill.side_wall_mu_during_fill: the side wall gets walls.mu and the bed settles
+        again. The friction starts from unstretched springs on a bed that is nearly at rest, so
+        what the side wall carries afterwards comes from the last of the settling, not from the
+        pour's rebound."""
+        if self.r["fill"]["side_wall_mu_during_fill"] is None:
+            return
+        sim = self.sim
+        if not self.meta["entered"]:
+            self.log.info(f"[4 settle] side-wall friction {self.r['fill']['side_wall_mu_during_fill']:g} -> {self.r['walls']['mu']:g} (walls.mu); "
+                          + self._load_shares())
+            sim.set_pair(self.bead, self.wall, mu=self.r["walls"]["mu"])
+            self.meta["summary"]["side_wall_friction_from_step"] = sim.step_count
+            self._enter()
+        settled = self._settle_until(ROW_STAGE["settle_wall"], 0.0, "4 settle, side-wall friction on")
+        self.meta["summary"].update(settled_with_side_wall_friction=bool(settled))
+        self.meta["summary"].update(self._measure_bed())
+        self.log.info(f"[4 settle] with side-wall friction: h/L = {self.meta['summary']['depth_over_L']:.3f}; " + self._load_shares())
+
+    def _load_shares(self) -> str:
+        """The vertical loads of the floor, side wall and stirrer over the beads' weight, last step."""
+        sim = self.sim
+        wf = sim.wall_forces()
+        fm = sim.mesh_force_torque(0)[0] if self.with_mesh else np.zeros(3)
+        weight = sim.model.particle_count * self.der["bead_mass"] * 9.81
+        return f"the floor carries {-wf[0, 2] / weight:.3f} W, the side wall {-wf[1, 2] / weight:.3f} W, the stirrer {-fm[2] / weight:.3f} W"
+
     def _stage_rotate(self):
         sim = self.sim
         omega = self.der["omega"]
         turns = self.r["stirrer"]["turns"]
         if self.meta["t_rot0"] is None:
-            if self.r["fill"]["walls_mu_during_fill"] is not None:
-                # the bed is at rest: the restored friction starts from unstretched springs,
-                # so the weight stays on the floor until the stirring moves beads along the wall
-                sim.set_pair(self.bead, self.wall, mu=self.r["walls"]["mu"])
-                wf, (fm, _) = sim.wall_forces(), sim.mesh_force_torque(0)
-                weight = sim.model.particle_count * self.der["bead_mass"] * 9.81
-                self.log.info(f"[5 rotate] wall friction {self.r['fill']['walls_mu_during_fill']:g} -> {self.r['walls']['mu']:g} (walls.mu); "
-                              f"the floor carries {-wf[0, 2] / weight:.3f} W, the side wall {-wf[1, 2] / weight:.3f} W, the stirrer {-fm[2] / weight:.3f} W")
             sim.set_mesh_motion(0, omega=omega)
             self.meta["t_rot0"] = sim.time
             self.meta["next_snapshot_turn"] = 0.0

@@ -86,10 +86,10 @@ SCHEMA = {
         "lattice_spacing": Key(float, 1.2, 1.05, 3.0, unit="d", doc="spacing of the insertion lattice"),
         "jitter": Key(float, 0.02, 0.0, 0.02, unit="d", doc="random displacement of inserted beads (keeps spacing - 2 jitter > 1)"),
         "mu_during_pour": Key(float, None, 0.0, 10.0, nullable=True, doc="bead-bead friction while pouring (stages 1-3; e.g. 0 for a dense bed), restored before settling (default: beads.mu)"),
-        "walls_mu_during_fill": Key(float, None, 0.0, 10.0, nullable=True,
-                                    doc="bead-wall friction of the container (floor and side wall) during stages 1-5, restored to walls.mu when the "
-                                        "rotation starts, with the bed at rest: 0 gives a bed whose weight rests on the floor (no Janssen "
-                                        "wall support, nor the reversed wall friction a pour or a soft fill leaves; docs/scenarios.md) (default: walls.mu)"),
+        "side_wall_mu_during_fill": Key(float, None, 0.0, 10.0, nullable=True,
+                                        doc="bead friction of the container's side wall while pouring, settling and stiffening (the floor keeps walls.mu); "
+                                            "then the side wall gets walls.mu and the bed settles again (stage settle_wall): 0 avoids the reversed "
+                                            "wall friction a pour or a soft fill leaves (docs/scenarios.md) (default: walls.mu throughout)"),
         "E_during_fill": Key(float, None, RANGES["E"][0], RANGES["E"][1], unit="Pa", nullable=True,
                              doc="softer beads for stages 1-4 (all moduli scaled by E_during_fill / beads.E, dt by the square root of its inverse), "
                                  "then the stiffen stage restores E with gravity raised by the same factor, an exact static equivalent, and lowers it to g; "
@@ -312,7 +312,8 @@ class Scenario:
         }
 
     def materials(self):
-        """(MaterialTable, bead, wall, cylinder) for this scenario."""
+        """(MaterialTable, bead, side wall, cylinder, floor) for this scenario; the side wall and the
+        floor both have the `walls` keys."""
         from .materials import MaterialTable  # noqa: PLC0415
 
         r = self.resolved
@@ -323,7 +324,11 @@ class Scenario:
         mats.set_pair(bead, bead, e=r["beads"]["e"], mu=r["beads"]["mu"])
         mats.set_pair(bead, wall, e=r["walls"]["e"], mu=r["walls"]["mu"])
         mats.set_pair(bead, cyl, e=r["cylinder"]["e"], mu=r["cylinder"]["mu"])
-        return mats, bead, wall, cyl
+        # the floor: the walls' material under its own index, so the fill can make the side wall
+        # frictionless while the floor keeps its friction (fill.side_wall_mu_during_fill)
+        floor = mats.add(Material("floor", r["walls"]["E"], r["walls"]["nu"]))
+        mats.set_pair(bead, floor, e=r["walls"]["e"], mu=r["walls"]["mu"])
+        return mats, bead, wall, cyl, floor
 
     def run(self, output: str, device=None, resume: bool = False, log=None, max_wall: float | None = None):
         """Run all stages, writing `output` (HDF5); see warpdem.runner.run_scenario."""

@@ -163,7 +163,10 @@ class Contacts:
 class Simulation:
     """Runs a `Model` forward in time with a fixed time step dt [s] (changeable: `set_dt`)."""
 
-    def __init__(self, model: Model, dt: float, config: SimulationConfig | None = None):
+    def __init__(self, model: Model, dt: float, config: SimulationConfig | None = None, check_initial: bool = True):
+        """`check_initial=False` skips the error check of the set-up evaluation at t = 0, for a
+        simulation whose state `restore_exact_state` replaces next (a resume mid-rotation: the
+        beads lie where the mesh, still at its initial pose here, was long ago)."""
         cfg = config or SimulationConfig()
         d_max = 2.0 * float(model.particle_radius_host.max())
         problems = cfg.problems(d_max)
@@ -209,7 +212,8 @@ class Simulation:
         self._launch("vertices")
         self._rebuild()
         self._initial_forces()
-        self.check()
+        if check_initial:
+            self.check()
 
     # ------------------------------------------------------------------ setup
     def _setup_grid(self):

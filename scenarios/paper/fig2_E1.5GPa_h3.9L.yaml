@@ -13,9 +13,9 @@ time_step: {rayleigh_fraction: 0.15}
 # Poured without friction (restored before settling): the insertion lattice falls only a few
 # d, and poured with friction the bed stays loose (phi ~ 0.55), which hides the drag drop
 # after the first half turn in the small runs (see scenarios/small/stir_deep.yaml).
-# The container is frictionless during the fill (walls.mu restored when the rotation starts):
+# The side wall is frictionless during the fill (walls.mu set when the rotation starts):
 # the settled bed rests on the floor, neither on Janssen arches nor on reversed wall friction.
-fill: {packing_fraction: 0.63, mu_during_pour: 0.0, walls_mu_during_fill: 0.0}
+fill: {packing_fraction: 0.63, mu_during_pour: 0.0, side_wall_mu_during_fill: 0.0}
 settle: {max_time: 3.0}
 output: {timeseries_every: 1000, snapshot_every_turns: 0.5, checkpoint_every_seconds: 300}
 # a rigid stirrer driven at a set speed can pinch a bead transiently beyond the 0.1 d default
