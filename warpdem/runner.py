@@ -179,7 +179,7 @@ class Runner:
         return sim
 
     def _fill_wall_friction(self) -> bool:
-        """Whether the side wall's friction is fill.side_wall_mu_during_fill now (stages 1-5)."""
+        """Whether the side wall's friction is fill.side_wall_mu_during_fill now (pouring, settling, stiffening)."""
         # FILL_STAGES and stiffen: settle_wall, the stage after them, sets walls.mu
         return self.r["fill"]["side_wall_mu_during_fill"] is not None and self.meta["stage"] in FILL_STAGES + ("stiffen",)
 

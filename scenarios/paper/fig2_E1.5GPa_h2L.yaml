@@ -13,8 +13,8 @@ time_step: {rayleigh_fraction: 0.15}
 # Poured without friction (restored before settling): the insertion lattice falls only a few
 # d, and poured with friction the bed stays loose (phi ~ 0.55), which hides the drag drop
 # after the first half turn in the small runs (see scenarios/small/stir_deep.yaml).
-# The side wall is frictionless during the fill (walls.mu set when the rotation starts):
-# the settled bed rests on the floor, neither on Janssen arches nor on reversed wall friction.
+# The side wall is frictionless while pouring and settling, then gets walls.mu and the bed
+# settles again (stage settle_wall): no reversed wall friction from the pour's rebound.
 fill: {packing_fraction: 0.63, mu_during_pour: 0.0, side_wall_mu_during_fill: 0.0}
 settle: {max_time: 3.0}
 output: {timeseries_every: 1000, snapshot_every_turns: 0.5, checkpoint_every_seconds: 300}

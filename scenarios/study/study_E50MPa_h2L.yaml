@@ -9,8 +9,8 @@ beads: {d: 1.5e-3, density: 2500.0, E: 5e+07, nu: 0.45, e: 0.6, mu: 0.5}
 container: {diameter: 0.075, height: 0.195}
 stirrer: {length: 0.030, diameter: 0.005, facets: 32, segments: 12, depth: 0.06, rate: 0.5, turns: 1.0}
 time_step: {rayleigh_fraction: 0.15}
-# The side wall is frictionless during the fill (walls.mu set when the rotation starts):
-# the settled bed rests on the floor, neither on Janssen arches nor on reversed wall friction.
+# The side wall is frictionless while pouring and settling, then gets walls.mu and the bed
+# settles again (stage settle_wall): no reversed wall friction from the pour's rebound.
 fill: {packing_fraction: 0.63, mu_during_pour: 0.0, side_wall_mu_during_fill: 0.0}
 settle: {max_time: 0.4}
 output: {timeseries_every: 1000, snapshot_every_turns: 0.25, checkpoint_every_seconds: 60, progress_every_seconds: 30}
