@@ -765,7 +765,8 @@ def info(path: str) -> str:
         dropped = h["snapshots"].attrs.get("dropped")
         lines.append(f"  snapshots: {len(h['snapshots'])}" + (f" ({dropped} dropped by warpdem reduce)" if dropped is not None else ""))
         for k in ("bead_count", "packing_fraction", "free_surface_height", "depth", "depth_over_L", "beads_removed_at_placement",
-                  "drag_first_half_turn", "drag_first_half_turn_dimensionless", "drag_stationary", "drag_stationary_dimensionless", "settled"):
+                  "drag_first_half_turn", "drag_first_half_turn_dimensionless", "drag_stationary", "drag_stationary_dimensionless", "settled",
+                  "side_wall_friction_from_step", "settled_with_side_wall_friction"):
             if k in h.attrs:
                 v = h.attrs[k]
                 lines.append(f"  {k} = {v:.5g}" if isinstance(v, (float, np.floating)) else f"  {k} = {v}")
