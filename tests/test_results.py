@@ -325,3 +325,21 @@ def test_find_results_and_small_run_cache(run_file, tmp_path, monkeypatch):
     for fig, names in results.SMALL.items():
         for n in names:
             assert os.path.exists(os.path.join(ROOT, "scenarios", "small", n + ".yaml")), (fig, n)
+
+
+def test_pressure_minimum_needs_prominence():
+    # z_drop (Fig. 6): a pressure minimum above the stirrer counts only if it lies below the
+    # lower of the highest values on either side by >= 10 % of the profile's maximum. A
+    # hydrostatic fall p = 1 - z with +-2 % wiggles has none; the same with a dip of depth 0.3
+    # at z = 0.4 (a bubble) has it there.
+    from warpdem.analysis import local_minimum_above
+
+    z = np.linspace(0.0, 1.0, 101)
+    wiggle = 0.02 * np.sin(40 * z)
+    valid = np.ones_like(z, dtype=bool)
+    assert math.isnan(local_minimum_above(z, 1.0 - z + wiggle, valid, 0.0, 1.0))
+    bubble = 1.0 - z + wiggle - 0.3 * np.exp(-(((z - 0.4) / 0.05) ** 2))
+    assert local_minimum_above(z, bubble, valid, 0.0, 1.0) == pytest.approx(0.4, abs=0.03)
+    # masked points (the averaging sphere off the bed) are ignored
+    valid[35:46] = False
+    assert math.isnan(local_minimum_above(z, 1.0 - z + wiggle, valid, 0.0, 1.0))

@@ -55,15 +55,22 @@ def parse_radius(text: str, d: float) -> float:
     return v
 
 
-def local_minimum_above(z, p, valid, z_lo, z_hi) -> float:
-    """Height [m] of the deepest interior local minimum of the profile p(z) in (z_lo, z_hi), or
-    NaN when the profile has none there (e.g. pressure falling monotonically to the surface)."""
+def local_minimum_above(z, p, valid, z_lo, z_hi, min_prominence: float = 0.1) -> float:
+    """Height [m] of the most prominent interior local minimum of the profile p(z) in
+    (z_lo, z_hi), or NaN when it has none deeper than `min_prominence` times the profile's
+    largest value there (e.g. pressure falling to the surface with the averaging's noise on
+    it). A minimum's prominence is how far it lies below the lower of the highest values on
+    either side of it."""
     sel = valid & (z > z_lo) & (z < z_hi)
     zz, pp = z[sel], p[sel]
     if len(pp) < 3:
         return float("nan")
     k = np.nonzero((pp[1:-1] < pp[:-2]) & (pp[1:-1] <= pp[2:]))[0] + 1
-    return float(zz[k[np.argmin(pp[k])]]) if len(k) else float("nan")
+    if not len(k):
+        return float("nan")
+    prom = np.array([min(pp[: j + 1].max(), pp[j:].max()) - pp[j] for j in k])
+    best = int(np.argmax(prom))
+    return float(zz[k[best]]) if prom[best] >= min_prominence * pp.max() else float("nan")
 
 
 def _frame(x, contacts, stirrer_vertices, angle, rotating):
@@ -170,8 +177,10 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
                         {"pressure": grid.reshape(P[:ng]), "volume_fraction": grid.reshape(phi[:ng]), "valid": grid.reshape(valid[:ng]),
                          "stress": grid.reshape(stress[:ng]), "major_direction": grid.reshape(vec[:, :, 0])})
         out["vti"] = vti_path
+    drop = (f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L)" if math.isfinite(out["bubble_size"])
+            else "no pressure minimum above the stirrer (none deeper than 10 % of the axis profile's maximum)")
     log(f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
-        f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L), pressure above the stirrer "
+        f"{drop}, pressure above the stirrer "
         f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "
         f"of the weight above the axis")
     return out

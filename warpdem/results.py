@@ -352,7 +352,11 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
     """One row per file with analysis/<group> (Fig. 6b and the wall load of Section IV): name, E,
     E_star, h_over_L, axis_over_L, z_drop_over_L, bubble_size_over_L = (z_drop - h_axis) / L
     (NaN without a pressure minimum above the stirrer), pressure_above_stirrer_dimensionless
-    = P / (rho_g g L), wall_weight_fraction, snapshots."""
+    = P / (rho_g g L), wall_weight_fraction, snapshots. z_drop is found again in the stored axis
+    profile (`analysis.local_minimum_above`), so files analysed before its prominence rule
+    read the same as new ones."""
+    from .analysis import local_minimum_above  # noqa: PLC0415
+
     rows = []
     for p in paths:
         with _open(p) as h:
@@ -360,9 +364,13 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
                 continue
             scn, L, D, scale = _geometry(h)
             g = h["analysis"][group]
+            a = g["axis_profile"]
+            za = scn["derived"]["axis_height"]
+            zs = float(_attr(h, "free_surface_height", scn["container"]["height"]))
+            z_drop = local_minimum_above(a["z"][:], a["pressure"][:], a["valid"][:].astype(bool), za + 0.5 * D, zs - float(_attr(g, "radius")))
             rows.append({"name": scn["name"], "path": str(p), "E": scn["beads"]["E"], "E_star": scn["derived"]["E_star"],
-                         "h_over_L": _attr(h, "depth_over_L"), "axis_over_L": scn["derived"]["axis_height"] / L,
-                         "z_drop_over_L": _attr(g, "z_drop") / L, "bubble_size_over_L": _attr(g, "bubble_size_over_L"),
+                         "h_over_L": _attr(h, "depth_over_L"), "axis_over_L": za / L,
+                         "z_drop_over_L": z_drop / L, "bubble_size_over_L": (z_drop - za) / L,
                          "pressure_above_stirrer_dimensionless": _attr(g, "pressure_above_stirrer") / scale,
                          "wall_weight_fraction": _attr(g, "wall_weight_fraction"), "snapshots": _attr(g, "snapshots", 0)})
     return sorted(rows, key=lambda r: (r["E"], r["h_over_L"]))
