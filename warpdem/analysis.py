@@ -55,7 +55,11 @@ def parse_radius(text: str, d: float) -> float:
     return v
 
 
-def local_minimum_above(z, p, valid, z_lo, z_hi, min_prominence: float = 0.1) -> float:
+# z_drop: a pressure minimum counts only this deep, as a fraction of the profile's maximum
+Z_DROP_MIN_PROMINENCE = 0.1
+
+
+def local_minimum_above(z, p, valid, z_lo, z_hi, min_prominence: float = Z_DROP_MIN_PROMINENCE) -> float:
     """Height [m] of the most prominent interior local minimum of the profile p(z) in
     (z_lo, z_hi), or NaN when it has none deeper than `min_prominence` times the profile's
     largest value there (e.g. pressure falling to the surface with the averaging's noise on
@@ -71,6 +75,12 @@ def local_minimum_above(z, p, valid, z_lo, z_hi, min_prominence: float = 0.1) ->
     prom = np.array([min(pp[: j + 1].max(), pp[j:].max()) - pp[j] for j in k])
     best = int(np.argmax(prom))
     return float(zz[k[best]]) if prom[best] >= min_prominence * pp.max() else float("nan")
+
+
+def z_drop(z, p, valid, axis_height, D, surface, R) -> float:
+    """z_drop [m]: the pressure minimum of the axis profile p(z) between the stirrer's top
+    (axis_height + D / 2) and R below the free surface `surface` (NaN if none)."""
+    return local_minimum_above(z, p, valid, axis_height + 0.5 * D, surface - R)
 
 
 def _frame(x, contacts, stirrer_vertices, angle, rotating):
@@ -140,11 +150,11 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
         lam, vec = principal_stresses(stress[:ng])
         zline = line[:, 2]
         Pl, phil, vl = P[ng:], phi[ng:], valid[ng:]
-        z_drop = local_minimum_above(zline, Pl, vl, za + 0.5 * D, zs - R)
+        zd = z_drop(zline, Pl, vl, za, D, zs, R)
         first_above = np.nonzero(vl & (zline > za + 0.5 * D))[0]
         p_cyl = float(Pl[first_above[0]]) if len(first_above) else float("nan")
         out = {"window": wname, "frame": frame, "snapshots": n, "turns_from": t0, "turns_to": t1, "radius": R,
-               "z_drop": z_drop, "bubble_size": z_drop - za, "bubble_size_over_L": (z_drop - za) / L,
+               "z_drop": zd, "bubble_size": zd - za, "bubble_size_over_L": (zd - za) / L,
                "pressure_above_stirrer": p_cyl, "pressure_scale_rho_g_L": scn["beads"]["density"] * 9.81 * L,
                "wall_weight_fraction": float(np.nanmean(wall_fraction))}
         gname = f"analysis/{wname}_{frame}"
@@ -178,7 +188,7 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
                          "stress": grid.reshape(stress[:ng]), "major_direction": grid.reshape(vec[:, :, 0])})
         out["vti"] = vti_path
     drop = (f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L)" if math.isfinite(out["bubble_size"])
-            else "no pressure minimum above the stirrer (none deeper than 10 % of the axis profile's maximum)")
+            else f"no pressure minimum above the stirrer (none deeper than {Z_DROP_MIN_PROMINENCE:.0%} of the axis profile's maximum)")
     log(f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
         f"{drop}, pressure above the stirrer "
         f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "

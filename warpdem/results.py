@@ -353,9 +353,9 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
     E_star, h_over_L, axis_over_L, z_drop_over_L, bubble_size_over_L = (z_drop - h_axis) / L
     (NaN without a pressure minimum above the stirrer), pressure_above_stirrer_dimensionless
     = P / (rho_g g L), wall_weight_fraction, snapshots. z_drop is found again in the stored axis
-    profile (`analysis.local_minimum_above`), so files analysed before its prominence rule
-    read the same as new ones."""
-    from .analysis import local_minimum_above  # noqa: PLC0415
+    profile (`analysis.z_drop`), so files analysed before its prominence rule read the same as
+    new ones."""
+    from .analysis import z_drop as find_z_drop  # noqa: PLC0415
 
     rows = []
     for p in paths:
@@ -367,7 +367,7 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
             a = g["axis_profile"]
             za = scn["derived"]["axis_height"]
             zs = float(_attr(h, "free_surface_height", scn["container"]["height"]))
-            z_drop = local_minimum_above(a["z"][:], a["pressure"][:], a["valid"][:].astype(bool), za + 0.5 * D, zs - float(_attr(g, "radius")))
+            z_drop = find_z_drop(a["z"][:], a["pressure"][:], a["valid"][:].astype(bool), za, D, zs, float(_attr(g, "radius")))
             rows.append({"name": scn["name"], "path": str(p), "E": scn["beads"]["E"], "E_star": scn["derived"]["E_star"],
                          "h_over_L": _attr(h, "depth_over_L"), "axis_over_L": za / L,
                          "z_drop_over_L": z_drop / L, "bubble_size_over_L": (z_drop - za) / L,
