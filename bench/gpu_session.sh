@@ -4,6 +4,7 @@
 #             .devwarp/cpu_reference.npz, written here by `python tests/cpu_reference.py ...`,
 #             because the GPU machine's packed warp has no CPU backend)
 #   bench     the stirring benchmark against the naive step, 50k / 350k / 1M beads (issue 5)
+#   oldbench  the same benchmark run from .devwarp/old (an earlier commit's tree): the baseline, same call
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
@@ -11,6 +12,8 @@
 #             1e-9 d, seeds $SEEDS (default 1-4) side by side (bench/chaos_spread.py): the GPU's spread of the drag, against
 #             the CPU's in bench/RESULTS.md (issue 5's "same mean drag")
 #   suite     the engine tests on cuda:0
+#   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
+#             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
 # Run after `source .devwarp/warp-env ...` (../shared/device/README.md).
 set -u
@@ -27,8 +30,13 @@ for part in "$@"; do
         timeout ${PARITY_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py 2>&1 | tee "$OUT/pytest_cuda_parity.log" | tail -5 ;;
     bench)
       timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
-        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" \
-        --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
+        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
+        --mesh-stream ${BENCH_MESH_STREAM:-on} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
+    oldbench)
+      # the same benchmark from the tree of an earlier commit in .devwarp/old (git archive), same card and packing
+      timeout ${BENCH_SECONDS:-300} python3 .devwarp/old/bench/stirring.py --device cuda:0 --beads ${OLD_BEADS:-350000} \
+        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_old.json" --skins ${BENCH_SKINS:-0.2} \
+        2>&1 | tee "$OUT/stirring_old.log" | tail -12 ;;
     skins)
       timeout ${SKINS_SECONDS:-150} python3 bench/stirring.py --device cuda:0 --beads 350000 --skins 0.2,0.1,0.05 \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_skins.json" 2>&1 | tee "$OUT/stirring_skins.log" | tail -12 ;;
@@ -53,6 +61,16 @@ for part in "$@"; do
       WARPDEM_TEST_DEVICE=cuda:0 timeout ${SUITE_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider \
         tests/test_contact_law.py tests/test_precision.py tests/test_incline.py tests/test_packing.py tests/test_impacts.py \
         tests/test_stiffen.py tests/test_mesh_contacts.py 2>&1 | tee "$OUT/pytest_cuda_suite.log" | tail -8 ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench skins stirdeep ensemble suite)" ;;
+    profile)
+      NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+      timeout ${PROFILE_SECONDS:-150} "$NCU" --clock-control none --target-processes all \
+        --kernel-name regex:"${PROFILE_KERNELS:-particle_forces|mesh_forces|integrate_begin|integrate_end}" \
+        --launch-skip ${PROFILE_SKIP:-8} --launch-count ${PROFILE_COUNT:-8} \
+        --section SpeedOfLight --section Occupancy --section LaunchStats --section WarpStateStats \
+        --section MemoryWorkloadAnalysis --section SchedulerStats \
+        python3 bench/stirring.py --device cuda:0 --beads ${PROFILE_BEADS:-350000} --steps 200 --skip 100 --split-reps 4 \
+        --cache /tmp/warpdem-packings > "$OUT/ncu.txt" 2>&1
+      grep -E "particle_forces|mesh_forces|integrate_|Duration|Registers Per|Achieved Occupancy|Theoretical Occupancy|Memory Throughput|DRAM Throughput|Compute \(SM\)|Block Limit" "$OUT/ncu.txt" | head -80 ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile)" ;;
   esac
 done

@@ -214,10 +214,16 @@ def integrate_end(
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     f_ext: wp.array(dtype=wp.vec3),
+    near_flag: wp.array(dtype=wp.int32),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     w: wp.array(dtype=wp.vec3),
 ):
-    """Velocity Verlet, second half: v += a dt/2 with the new forces."""
+    """Velocity Verlet, second half: v += a dt/2 with the new forces.
+
+    First adds the mesh force and torque of a near-mesh particle (`mesh_forces` leaves them
+    in its near slot, near_flag[i] - 1, so that it can run beside `particle_forces`)."""
     i = wp.tid()
     im = inv_mass[i]
     if im == 0.0:
@@ -226,8 +232,16 @@ def integrate_end(
     g = gravity[0]
     vi = v[i]
     wi = w[i]
-    v[i] = vi + ((f[i] + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
-    w[i] = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
+    fi = f[i]
+    ti = torque[i]
+    kn = near_flag[i]
+    if kn > 0:
+        fi = fi + scratch_mesh_f[kn - 1]
+        ti = ti + scratch_mesh_t[kn - 1]
+        f[i] = fi
+        torque[i] = ti
+    v[i] = vi + ((fi + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
+    w[i] = wi + (ti * inv_inertia[i] - damping * wi) * (0.5 * h)
 
 
 # ----------------------------------------------------------------------------------------
@@ -589,40 +603,85 @@ def particle_forces(
 
     Each pair is evaluated in a canonical orientation (a = lower persistent id), so both
     partners compute bitwise the same force and spring: Newton's third law holds exactly and
-    the sum is deterministic without atomics. Springs are stored in that orientation."""
+    the sum is deterministic without atomics. Springs are stored in that orientation.
+
+    The slots are walked in chunks of 32 in two passes: a cheap overlap test per slot (which
+    also clears the springs of open pairs), then the contact law for the touching slots only,
+    taken from a bit mask in slot order. About half the slots touch, at different slot
+    numbers in neighbouring threads, so evaluating the law inside the first loop left most of
+    a warp idle while the others ran it; taking the k-th touching slot of every thread
+    together keeps the warp on the same instructions. Summation order is unchanged."""
     i = wp.tid()
     h = float(dt[0])
     pid_i = particle_id[i]
+    xi = x[i]
+    ri = radius[i]
+    vi = v[i]
+    wi = w[i]
+    im = inv_mass[i]
+    mat_i = material[i]
     fsum = wp.vec3(0.0)
     tsum = wp.vec3(0.0)
     nm = pairs.n_materials
-    for s in range(nbr_count[i]):
-        j = nbr_index[s, i]
-        a = i
-        b = j
-        if particle_id[j] < pid_i:
-            a = j
-            b = i
-        d = x[a] - x[b]
-        ra = radius[a]
-        rb = radius[b]
-        rsum = wp.float64(ra) + wp.float64(rb)
-        dist_sq = wp.dot(d, d)
-        if dist_sq < rsum * rsum:
-            dist = wp.sqrt(dist_sq)
+    count = nbr_count[i]
+    for base in range(0, count, 32):
+        mask = wp.int64(0)
+        for q in range(wp.min(32, count - base)):
+            j = nbr_index[base + q, i]
+            dq = xi - x[j]
+            rs = wp.float64(ri) + wp.float64(radius[j])
+            if wp.dot(dq, dq) < rs * rs:
+                mask = mask | (wp.int64(1) << wp.int64(q))
+            else:
+                pair_spring[base + q, i] = wp.vec3(0.0)
+        for _t in range(wp.bit_count(mask)):
+            # lowest set bit: its slot, then clear it
+            q = wp.bit_count(mask ^ (mask - wp.int64(1))) - 1
+            mask = mask & (mask - wp.int64(1))
+            s = base + q
+            j = nbr_index[s, i]
+            xj = x[j]
+            rj = radius[j]
+            # a, b in canonical order; x_j - x_i is bitwise -(x_i - x_j), so d is what x[a] - x[b] was
+            d = xi - xj
+            ra = ri
+            rb = rj
+            va = vi
+            vb = v[j]
+            wa = wi
+            wb = w[j]
+            ima = im
+            imb = inv_mass[j]
+            mat_a = mat_i
+            mat_b = material[j]
+            a_is_i = particle_id[j] > pid_i
+            if not a_is_i:
+                d = -d
+                ra = rj
+                rb = ri
+                va = vb
+                vb = vi
+                wa = wb
+                wb = wi
+                ima = imb
+                imb = im
+                mat_a = mat_b
+                mat_b = mat_i
+            rsum = wp.float64(ra) + wp.float64(rb)
+            dist = wp.sqrt(wp.dot(d, d))
             delta = float(rsum - dist)
             n = wp.vec3(d / dist)
             if delta > max_overlap_fraction * (ra + rb):
                 flags[ERR_OVERLAP] = 1
-            k = material[a] * nm + material[b]
+            k = mat_a * nm + mat_b
             r_eff = ra * rb / (ra + rb)
-            m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
-            vr = v[a] - v[b]
+            m_eff = 1.0 / (ima + imb)
+            vr = va - vb
             vn = wp.dot(vr, n)
             vt = vr - n * vn
             ca = ra - 0.5 * delta
             cb = rb - 0.5 * delta
-            vtr = vt + wp.cross(n, w[a] * ca + w[b] * cb)
+            vtr = vt + wp.cross(n, wa * ca + wb * cb)
             beta = pairs.beta[k]
             fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
             kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
@@ -630,22 +689,15 @@ def particle_forces(
             ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
             pair_spring[s, i] = spring
             nxft = wp.cross(n, ft)
-            if a == i:
+            if a_is_i:
                 fsum = fsum + n * fn + ft
                 tsum = tsum - ca * nxft
                 if rec.enabled != 0:
-                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
+                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[j], n * fn + ft, d, flags)
             else:
                 fsum = fsum - n * fn - ft
                 tsum = tsum - cb * nxft
-        else:
-            pair_spring[s, i] = wp.vec3(0.0)
 
-    xi = x[i]
-    ri = radius[i]
-    vi = v[i]
-    wi = w[i]
-    im = inv_mass[i]
     mi = float(0.0)
     if im > 0.0:
         mi = 1.0 / im
@@ -752,8 +804,8 @@ def mesh_forces(
     # state in/out
     mesh_contact_key: wp.array2d(dtype=wp.int32),
     mesh_contact_spring: wp.array2d(dtype=wp.vec3),
-    f: wp.array(dtype=wp.vec3),
-    torque: wp.array(dtype=wp.vec3),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
     mesh_force: wp.array(dtype=wp.vec3d),
     mesh_torque: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
@@ -769,6 +821,9 @@ def mesh_forces(
        corner) are merged, keeping the deepest, so a bead on coplanar triangles feels one.
     2. Forces use the spring stored under the same key (zero for a new contact).
     3. The particle's mesh-history row is rewritten with the contacts that remain open.
+    4. The particle's mesh force [N] and torque [N m] go to its near slot k, not to f: the
+       kernel may run on a second stream beside `particle_forces`; `integrate_end` (or
+       `apply_mesh_forces`) adds them.
     """
     k = wp.tid()
     if k >= near_count[0]:
@@ -779,6 +834,8 @@ def mesh_forces(
     ri64 = wp.float64(ri)
     im = inv_mass[i]
     if im == 0.0:
+        scratch_mesh_f[k] = wp.vec3(0.0)
+        scratch_mesh_t[k] = wp.vec3(0.0)
         return
     mi = 1.0 / im
     n_edges = edge_tris.shape[0]
@@ -878,8 +935,30 @@ def mesh_forces(
         else:
             mesh_contact_key[slot, i] = -1
             mesh_contact_spring[slot, i] = wp.vec3(0.0)
-    f[i] = f[i] + fsum
-    torque[i] = torque[i] + tsum
+    scratch_mesh_f[k] = fsum
+    scratch_mesh_t[k] = tsum
+
+
+@wp.kernel
+def apply_mesh_forces(
+    near_count: wp.array(dtype=wp.int32),
+    near_particle: wp.array(dtype=wp.int32),
+    inv_mass: wp.array(dtype=float),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+):
+    """Add the near slots' mesh forces to f and torque (the set-up evaluation; in a step
+    `integrate_end` does it)."""
+    k = wp.tid()
+    if k >= near_count[0]:
+        return
+    i = near_particle[k]
+    if inv_mass[i] == 0.0:
+        return
+    f[i] = f[i] + scratch_mesh_f[k]
+    torque[i] = torque[i] + scratch_mesh_t[k]
 
 
 @wp.kernel
@@ -899,7 +978,7 @@ def clear_mesh_history_if_far(
 def mark_near(near_count: wp.array(dtype=wp.int32), near_particle: wp.array(dtype=wp.int32), near_flag: wp.array(dtype=wp.int32)):
     k = wp.tid()
     if k < near_count[0]:
-        near_flag[near_particle[k]] = 1
+        near_flag[near_particle[k]] = k + 1  # the near slot + 1; 0: not near a mesh
 
 
 @wp.kernel

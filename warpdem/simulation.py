@@ -62,6 +62,8 @@ class SimulationConfig:
     alternate_sort: reverse the cell order at every rebuild, so storage slots change even
         when particles keep their cells (a test aid for history keyed by slot).
     use_graph: capture steps into a CUDA graph on CUDA devices.
+    mesh_stream: on CUDA, run the mesh-contact kernel on a second stream beside the particle
+        contacts (same results bitwise; off: one after the other).
     """
 
     skin: float | None = None
@@ -77,6 +79,7 @@ class SimulationConfig:
     force_rebuild_every: int = 0
     alternate_sort: bool = False
     use_graph: bool = True
+    mesh_stream: bool = True
 
     def problems(self, d_max: float) -> list[str]:
         p = []
@@ -158,6 +161,9 @@ class Contacts:
         self.scratch_point = wp.zeros((K, cap), dtype=wp.vec3d, device=dev)
         self.scratch_tri = wp.zeros((K, cap), dtype=wp.int32, device=dev)
         self.scratch_spring = wp.zeros((K, cap), dtype=wp.vec3, device=dev)
+        # mesh force [N] and torque [N m] of each near slot, added to f by integrate_end
+        self.scratch_mesh_f = wp.zeros(cap, dtype=wp.vec3, device=dev)
+        self.scratch_mesh_t = wp.zeros(cap, dtype=wp.vec3, device=dev)
 
 
 class Simulation:
@@ -207,6 +213,7 @@ class Simulation:
         self._setup_grid()
         self._setup_sort_buffers()
         self._record_launches()
+        self._mesh_stream = wp.Stream(dev) if (dev.is_cuda and cfg.mesh_stream and "mforces" in self._launches) else None
         self._graph = None
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
@@ -294,7 +301,8 @@ class Simulation:
                                               half_skin_sq, check, lo, hi, st.particle_f, st.particle_t, st.particle_f_ext, st.particle_x,
                                               st.particle_v, st.particle_w, self.flags])
         rec("end", dem.integrate_end, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, st.particle_f,
-                                          st.particle_t, st.particle_f_ext, st.particle_v, st.particle_w])
+                                          st.particle_t, st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_v,
+                                          st.particle_w])
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt,
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
@@ -306,7 +314,9 @@ class Simulation:
                 m.mesh_pivot, m.mesh_axis, m.mesh_omega, m.mesh_velocity, st.mesh_offset, self.vertex_world, float(cfg.max_overlap_fraction),
                 self.dt, st.particle_x, st.particle_v, st.particle_w, c.near_count, c.near_particle, c.near_ntris, c.near_tris,
                 c.scratch_key, c.scratch_point, c.scratch_tri, c.scratch_spring, c.mesh_contact_key, c.mesh_contact_spring,
-                st.particle_f, st.particle_t, self.mesh_force, self.mesh_torque, self.flags, m.particle_id, self._rec_off])
+                c.scratch_mesh_f, c.scratch_mesh_t, self.mesh_force, self.mesh_torque, self.flags, m.particle_id, self._rec_off])
+            rec("apply_mesh", dem.apply_mesh_forces, c.near_capacity, [c.near_count, c.near_particle, m.particle_inv_mass, c.scratch_mesh_f,
+                                                                    c.scratch_mesh_t, st.particle_f, st.particle_t])
             rec("bounds", dem.mesh_bounds, m.mesh_count, [m.mesh_vertex_start, self.vertex_world, self.mesh_lo, self.mesh_hi])
             rec("candidates", dem.build_mesh_candidates, n, [st.particle_x, m.particle_radius, wp.float64(self.skin), m.mesh_tri_start, self.mesh_lo,
                                                              self.mesh_hi, m.tri_indices, self.vertex_world, c.near_count, c.near_particle,
@@ -380,13 +390,26 @@ class Simulation:
             wp.copy(a, self._scratch[a.ptr])
 
     def _forces(self):
-        self._launch("pforces")
-        if self.model.mesh_count:
+        """Particle and mesh contact forces; on CUDA (config.mesh_stream) the mesh kernel runs
+        on a second stream beside the particle kernel (a fork and join inside the graph): it
+        works on the few beads near the stirrer, each walking its candidate triangles, so on
+        its own it leaves the GPU mostly idle. It is launched first, so that its long threads
+        start before the particle kernel fills the multiprocessors."""
+        side = self._mesh_stream
+        if side is None:
+            self._launch("pforces")
             self._launch("mforces")
+            return
+        main = wp.get_stream(self.device)
+        side.wait_stream(main)
+        self._launches["mforces"].launch(stream=side)
+        self._launch("pforces")
+        main.wait_stream(side)
 
     def _initial_forces(self):
         self.dt.fill_(0.0)  # springs do not advance during the set-up evaluation
         self._forces()
+        self._launch("apply_mesh")  # in a step integrate_end adds them
         self.dt.fill_(self._dt_host)
 
     def _step(self, force_launches=None):
@@ -597,6 +620,10 @@ class Simulation:
                 raise ConfigError([f"exact state: {k} has shape {d[k].shape}, the simulation {a.shape} (another model?)"])
             a.assign(d[k])
         self._dt_host = float(d["sim.dt_host"])
+        if self.model.mesh_count:
+            # near_flag holds the near slot + 1 (since 2026-12-12; before, 1): rebuild it
+            self.contacts.near_flag.zero_()
+            self._launch("mark_near")
         self.check()
 
     def load_state(self, d: dict):
