@@ -64,3 +64,25 @@ def test_notebook_runs_and_draws(path, notebook_env):
             if o.get("output_type") in ("display_data", "execute_result") and "image/png" in o.get("data", {})]
     assert pngs, f"{path.name} drew no figure"
     assert _listing(ROOT / "results") == before, f"{path.name} wrote into results/"
+
+
+def test_series_by_pour():
+    """The notebooks draw runs of one modulus poured two ways (fill.mu_during_pour) as separate
+    series, and the fields of the stiffest modulus' pour with the most runs."""
+    from warpdem import results
+
+    assert results.pour({"fill": {"mu_during_pour": 0.0}}) == "frictionless"
+    assert results.pour({"fill": {"mu_during_pour": None}}) == results.pour({"fill": {"mu_during_pour": 0.3}}) == "frictional"
+
+    def row(E, h, p):
+        return {"name": f"{p}_{E:g}_{h:g}", "E": E, "depth_requested_over_L": h, "h_over_L": h + 0.1, "pour": p}
+
+    rows = [row(5e7, 1.0, "frictionless"), row(5e7, 3.9, "frictionless"), row(5e7, 1.0, "frictional"), row(5e7, 2.0, "frictional"),
+            row(5e7, 3.9, "frictional"), row(5e6, 3.9, "frictionless"), row(1.5e7, 3.9, "frictionless")]
+    s = results.depth_series(rows, by_pour=True)
+    assert sorted(s) == [(5e7, "frictional"), (5e7, "frictionless")]
+    assert [r["depth_requested_over_L"] for r in s[(5e7, "frictional")]] == [1.0, 2.0, 3.9]
+    assert sorted(results.depth_series(rows)) == [5e7]  # without by_pour, the two pours are one series
+    h, rs = results.stiffness_series(rows, by_pour=True)
+    assert h == 3.9 and [r["E"] for r in rs] == [5e6, 1.5e7, 5e7] and {r["pour"] for r in rs} == {"frictionless"}
+    assert results.field_reference(rows)["name"] == "frictional_5e+07_3.9"

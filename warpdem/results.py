@@ -3,8 +3,10 @@ drag of several runs as one table, the fields written by `warpdem analyze`, and 
 runs the notebooks fall back on when no reduced results are committed.
 
     reduce("run.h5", "results/fig2_E5MPa_h3L.h5")       # attributes, timeseries, analysis; no snapshots
-    rows = drag_table(glob.glob("results/*.h5"))        # one dict per run (drag summaries, E*, h/L)
+    rows = drag_table(glob.glob("results/*.h5"))        # one dict per run (drag summaries, E*, h/L, pour)
     depth_series(rows), stiffness_series(rows)           # the runs of Figs. 2/4 and of Fig. 3
+    depth_series(rows, by_pour=True)                     # the same, one series per (E, pour)
+    field_reference(rows)                                # the run Figs. 5-7 draw (stiffest, most analysed depths)
     axis_profile(path, STATIONARY), vertical_cut(path, STATIONARY), stress_ellipses(cut)
     paths, source = notebook_paths("fig2")               # results/*.h5, else cached small runs
     table_one(E=1.5e9), pair_collision(e=0.6)            # Table I, a two-bead Hertz collision
@@ -17,6 +19,10 @@ turns for the first half turn, half turns for a stationary window of a turn or m
 cylinder is symmetric, so the drag has a period of half a turn), eighth turns for a shorter
 one. Dimensionless drag is F / (rho_g g L^2 D) with the grain density, as in
 the runner; `*_dimensionless_bulk` uses phi rho_g.
+
+The pour of a run (`pour`, from its scenario's fill.mu_during_pour): "frictionless" when the
+beads were poured without bead-bead friction (fill.mu_during_pour = 0: a dense bed),
+"frictional" otherwise (a looser bed). Runs of one modulus poured both ways are two series.
 """
 
 from __future__ import annotations
@@ -155,6 +161,17 @@ def _std_over_bins(t, drag, sel, width):
     return float(np.std(means)) if len(means) > 1 else float("nan")
 
 
+POURS = ("frictionless", "frictional")  # the values of a row's `pour`
+
+
+def pour(scn: dict) -> str:
+    """How the run's beads were poured, from its resolved scenario: "frictionless" with
+    fill.mu_during_pour = 0 (the dense pour), else "frictional" (with bead friction: default
+    beads.mu, or a positive fill.mu_during_pour)."""
+    mu = scn.get("fill", {}).get("mu_during_pour")
+    return "frictionless" if mu is not None and float(mu) == 0.0 else "frictional"
+
+
 def drag_vs_turns(path: str) -> dict:
     """Drag of one run during the rotation: `turns` [turn], `time` [s], `drag` [N],
     `drag_dimensionless` = F / (rho_g g L^2 D), and the run's `name`, `E` [Pa], `E_star`,
@@ -172,7 +189,8 @@ def drag_table(paths) -> list[dict]:
     name, path, status, E [Pa], E_star = E / (rho_g g d), d [m], density [kg/m3], L [m], D [m],
     rate [turn/s], turns, stationary_turns, depth_requested_over_L (scenario), h_over_L
     (measured after settling), packing_fraction (bulk, NaN in shallow beds), packing_fraction_global,
-    bead_count, scale = rho_g g L^2 D [N], and for w in (drag_first_half_turn, drag_stationary):
+    bead_count, pour ("frictionless" or "frictional", see `pour`), mu_during_pour (the bead-bead
+    friction of the pour), scale = rho_g g L^2 D [N], and for w in (drag_first_half_turn, drag_stationary):
     w [N] and w_dimensionless, w_dimensionless_bulk, w_spread [N] (the runner's summaries), w_std
     [N] and w_std_dimensionless (standard deviation over bins of w_std_bin turns, see the
     module docstring)."""
@@ -187,7 +205,9 @@ def drag_table(paths) -> list[dict]:
                  "density": b["density"], "L": st["length"], "D": st["diameter"], "rate": st["rate"], "turns": st["turns"],
                  "stationary_turns": der["stationary_turns"], "depth_requested_over_L": st["depth"] / st["length"],
                  "h_over_L": _attr(h, "depth_over_L"), "packing_fraction": _attr(h, "packing_fraction"),
-                 "packing_fraction_global": _attr(h, "packing_fraction_global"), "bead_count": _attr(h, "bead_count", -1), "scale": scale}
+                 "packing_fraction_global": _attr(h, "packing_fraction_global"), "bead_count": _attr(h, "bead_count", -1),
+                 "pour": pour(scn), "mu_during_pour": b["mu"] if scn["fill"].get("mu_during_pour") is None else scn["fill"]["mu_during_pour"],
+                 "scale": scale}
             sel = windows(st["turns"], der["stationary_turns"], t)
             for w in ("first_half_turn", "stationary"):
                 width = bin_width(w, der["stationary_turns"])
@@ -218,12 +238,13 @@ def _key(x, digits=3):
     return float(f"{x:.{digits}g}")
 
 
-def depth_series(rows, min_points: int = 2) -> dict:
+def depth_series(rows, min_points: int = 2, by_pour: bool = False) -> dict:
     """{E [Pa]: rows sorted by measured h/L} for every Young's modulus run at `min_points` or
-    more requested depths (Figs. 2 and 4)."""
+    more requested depths (Figs. 2 and 4); by_pour: {(E, pour): rows}, one series per pour
+    (row key `pour`), so that dense and loose beds of one modulus are not mixed."""
     by_e = {}
     for r in rows:
-        by_e.setdefault(_key(r["E"]), []).append(r)
+        by_e.setdefault((_key(r["E"]), r.get("pour", "")) if by_pour else _key(r["E"]), []).append(r)
     out = {}
     for e, rs in sorted(by_e.items()):
         if len({round(r["depth_requested_over_L"], 2) for r in rs}) >= min_points:
@@ -231,18 +252,37 @@ def depth_series(rows, min_points: int = 2) -> dict:
     return out
 
 
-def stiffness_series(rows, min_points: int = 2) -> tuple[float, list]:
+def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[float, list]:
     """(requested h/L, rows sorted by E) for the requested depth holding the most Young's moduli
-    (at least `min_points`; ties: the deepest), as in Fig. 3 (h/L = 3.7); (nan, []) if none."""
+    (at least `min_points`; ties: the deepest), as in Fig. 3 (h/L = 3.7); (nan, []) if none.
+    by_pour: the rows of one pour only (the (depth, pour) holding the most moduli; ties: the
+    deepest, then the frictionless pour)."""
     by_h = {}
     for r in rows:
-        by_h.setdefault(round(r["depth_requested_over_L"], 2), []).append(r)
+        hl = round(r["depth_requested_over_L"], 2)
+        by_h.setdefault((hl, r.get("pour", "")) if by_pour else (hl, ""), []).append(r)
     best = None
-    for hl, rs in by_h.items():
+    for (hl, p), rs in by_h.items():
         n = len({_key(r["E"]) for r in rs})
-        if n >= min_points and (best is None or (n, hl) > best[0]):
-            best = ((n, hl), hl, sorted(rs, key=lambda r: r["E"]))
+        rank = (n, hl, p == "frictionless")
+        if n >= min_points and (best is None or rank > best[0]):
+            best = (rank, hl, sorted(rs, key=lambda r: r["E"]))
     return (best[1], best[2]) if best else (float("nan"), [])
+
+
+def field_reference(rows) -> dict:
+    """The run Figs. 5-7 draw, among drag_table rows of analysed files (the paper: its stiffest
+    beads, h/L = 3.9): the stiffest modulus; of its pours, the one with the most runs (Fig. 6
+    compares depths; ties: the one with the deepest run); of those, the deepest."""
+    if not rows:
+        raise ConfigError(["field_reference: no rows (no analysed file)"])
+    e_max = max(_key(r["E"]) for r in rows)
+    by_pour = {}
+    for r in rows:
+        if _key(r["E"]) == e_max:
+            by_pour.setdefault(r.get("pour", ""), []).append(r)
+    rs = max(by_pour.values(), key=lambda rs: (len(rs), max(r["h_over_L"] for r in rs)))
+    return max(rs, key=lambda r: r["h_over_L"])
 
 
 # ---------------------------------------------------------------------------------- fields
@@ -352,7 +392,7 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
     """One row per file with analysis/<group> (Fig. 6b and the wall load of Section IV): name, E,
     E_star, h_over_L, axis_over_L, z_drop_over_L, bubble_size_over_L = (z_drop - h_axis) / L
     (NaN without a pressure minimum above the stirrer), pressure_above_stirrer_dimensionless
-    = P / (rho_g g L), wall_weight_fraction, snapshots. z_drop is found again in the stored axis
+    = P / (rho_g g L), wall_weight_fraction, snapshots, pour. z_drop is found again in the stored axis
     profile (`analysis.z_drop`), so files analysed before its prominence rule read the same as
     new ones."""
     from .analysis import z_drop as find_z_drop  # noqa: PLC0415
@@ -372,7 +412,8 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
                          "h_over_L": _attr(h, "depth_over_L"), "axis_over_L": za / L,
                          "z_drop_over_L": z_drop / L, "bubble_size_over_L": (z_drop - za) / L,
                          "pressure_above_stirrer_dimensionless": _attr(g, "pressure_above_stirrer") / scale,
-                         "wall_weight_fraction": _attr(g, "wall_weight_fraction"), "snapshots": _attr(g, "snapshots", 0)})
+                         "wall_weight_fraction": _attr(g, "wall_weight_fraction"), "snapshots": _attr(g, "snapshots", 0),
+                         "pour": pour(scn)})
     return sorted(rows, key=lambda r: (r["E"], r["h_over_L"]))
 
 
