@@ -120,7 +120,7 @@ def kernel_split(sim, reps):
     stirrer into the beads, the force kernels advance the springs)."""
     saved = sim.exact_state()
     groups = {
-        "integration": ["clock", "vertices", "begin", "end"],
+        "integration": ["clock", "vertices", "end_begin"],  # a step inside a block (Simulation._block)
         "particle contacts": ["pforces"],
         "mesh contacts": ["mforces"],
     }
@@ -147,11 +147,11 @@ def bytes_per_bead_step(sim):
     neighbours' positions and velocities are assumed to come from cache."""
     nbr = float(sim.contacts.nbr_count.numpy().mean())
     walls = sim.model.wall_count
-    begin = (4 + 4) + 3 * 12 + (24 + 12 + 12) * 2 + 24  # inv m, inv I; f t f_ext; x v w in+out; x_at_build
+    # one pass of integrate_end_begin: inv m, inv I; f t f_ext; near flag; x v w in + out; x_at_build
+    integrate = (4 + 4) + 3 * 12 + 4 + (24 + 12 + 12) * 2 + 24
     pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * 24 + 12 + 12  # radius mat id inv m; x v w; count; wall springs; f t
     pairs = nbr * (4 + 24)  # neighbour index; spring in + out
-    end = (4 + 4) + 3 * 12 + (12 + 12) * 2
-    return begin + pforces + pairs + end, nbr
+    return integrate + pforces + pairs, nbr
 
 
 def array_bytes(sim):

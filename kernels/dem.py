@@ -154,6 +154,63 @@ def update_mesh_vertices(
         flags[FLAG_REBUILD] = 1
 
 
+@wp.func
+def half_kick(vi: wp.vec3, wi: wp.vec3, fi: wp.vec3, ti: wp.vec3, fe: wp.vec3, im: float, inv_i: float, g: wp.vec3, damping: float, h: float):
+    """v += a dt/2, w += alpha dt/2 with a = (f + f_ext)/m + g - damping v [m/s^2]."""
+    return vi + ((fi + fe) * im + g - damping * vi) * (0.5 * h), wi + (ti * inv_i - damping * wi) * (0.5 * h)
+
+
+@wp.func
+def drift(
+    i: int,
+    vi: wp.vec3,
+    wi: wp.vec3,
+    h: float,
+    x: wp.array(dtype=wp.vec3d),
+    x_at_build: wp.array(dtype=wp.vec3d),
+    half_skin_sq: wp.float64,
+    check_domain: int,
+    domain_lo: wp.vec3d,
+    domain_hi: wp.vec3d,
+    flags: wp.array(dtype=wp.int32),
+):
+    """x += v dt [m]; flags a NaN, a particle outside the domain, and a move of more than half
+    the skin since the last build (FLAG_REBUILD)."""
+    xi = x[i] + wp.vec3d(vi) * wp.float64(h)
+    x[i] = xi
+    if not (wp.isfinite(xi) and wp.isfinite(vi) and wp.isfinite(wi)):
+        flags[ERR_NAN] = 1
+    if check_domain != 0:
+        for k in range(3):
+            if xi[k] < domain_lo[k] or xi[k] > domain_hi[k]:
+                flags[ERR_LOST] = 1
+    d = xi - x_at_build[i]
+    if wp.dot(d, d) > half_skin_sq:
+        flags[FLAG_REBUILD] = 1
+
+
+@wp.func
+def total_force(
+    i: int,
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    near_flag: wp.array(dtype=wp.int32),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
+):
+    """Contact force [N] and torque [N m]: the particle kernel's, plus for a near-mesh particle
+    the mesh kernel's from its near slot near_flag[i] - 1 (written back to f and torque)."""
+    fi = f[i]
+    ti = torque[i]
+    kn = near_flag[i]
+    if kn > 0:
+        fi = fi + scratch_mesh_f[kn - 1]
+        ti = ti + scratch_mesh_t[kn - 1]
+        f[i] = fi
+        torque[i] = ti
+    return fi, ti
+
+
 @wp.kernel
 def integrate_begin(
     inv_mass: wp.array(dtype=float),
@@ -184,24 +241,10 @@ def integrate_begin(
     if im == 0.0:
         return
     h = float(dt[0])
-    g = gravity[0]
-    vi = v[i]
-    wi = w[i]
-    vi = vi + ((f[i] + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
-    wi = wi + (torque[i] * inv_inertia[i] - damping * wi) * (0.5 * h)
-    xi = x[i] + wp.vec3d(vi) * wp.float64(h)
+    vi, wi = half_kick(v[i], w[i], f[i], torque[i], f_ext[i], im, inv_inertia[i], gravity[0], damping, h)
     v[i] = vi
     w[i] = wi
-    x[i] = xi
-    if not (wp.isfinite(xi) and wp.isfinite(vi) and wp.isfinite(wi)):
-        flags[ERR_NAN] = 1
-    if check_domain != 0:
-        for k in range(3):
-            if xi[k] < domain_lo[k] or xi[k] > domain_hi[k]:
-                flags[ERR_LOST] = 1
-    d = xi - x_at_build[i]
-    if wp.dot(d, d) > half_skin_sq:
-        flags[FLAG_REBUILD] = 1
+    drift(i, vi, wi, h, x, x_at_build, half_skin_sq, check_domain, domain_lo, domain_hi, flags)
 
 
 @wp.kernel
@@ -220,28 +263,58 @@ def integrate_end(
     v: wp.array(dtype=wp.vec3),
     w: wp.array(dtype=wp.vec3),
 ):
-    """Velocity Verlet, second half: v += a dt/2 with the new forces.
+    """Velocity Verlet, second half: v += a dt/2 with the new forces (`total_force`: the mesh
+    kernel leaves its forces in near slots, so that it can run beside the particle kernel)."""
+    i = wp.tid()
+    im = inv_mass[i]
+    if im == 0.0:
+        return
+    fi, ti = total_force(i, f, torque, near_flag, scratch_mesh_f, scratch_mesh_t)
+    vi, wi = half_kick(v[i], w[i], fi, ti, f_ext[i], im, inv_inertia[i], gravity[0], damping, float(dt[0]))
+    v[i] = vi
+    w[i] = wi
 
-    First adds the mesh force and torque of a near-mesh particle (`mesh_forces` leaves them
-    in its near slot, near_flag[i] - 1, so that it can run beside `particle_forces`)."""
+
+@wp.kernel
+def integrate_end_begin(
+    inv_mass: wp.array(dtype=float),
+    inv_inertia: wp.array(dtype=float),
+    gravity: wp.array(dtype=wp.vec3),
+    damping: float,
+    dt: wp.array(dtype=wp.float64),
+    x_at_build: wp.array(dtype=wp.vec3d),
+    half_skin_sq: wp.float64,
+    check_domain: int,
+    domain_lo: wp.vec3d,
+    domain_hi: wp.vec3d,
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    f_ext: wp.array(dtype=wp.vec3),
+    near_flag: wp.array(dtype=wp.int32),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+):
+    """`integrate_end` of one step and `integrate_begin` of the next in one pass, inside a
+    block of steps: the same arithmetic in the same order (bitwise the same state), with the
+    velocities, forces and masses read once instead of twice."""
     i = wp.tid()
     im = inv_mass[i]
     if im == 0.0:
         return
     h = float(dt[0])
     g = gravity[0]
-    vi = v[i]
-    wi = w[i]
-    fi = f[i]
-    ti = torque[i]
-    kn = near_flag[i]
-    if kn > 0:
-        fi = fi + scratch_mesh_f[kn - 1]
-        ti = ti + scratch_mesh_t[kn - 1]
-        f[i] = fi
-        torque[i] = ti
-    v[i] = vi + ((fi + f_ext[i]) * im + g - damping * vi) * (0.5 * h)
-    w[i] = wi + (ti * inv_inertia[i] - damping * wi) * (0.5 * h)
+    inv_i = inv_inertia[i]
+    fe = f_ext[i]
+    fi, ti = total_force(i, f, torque, near_flag, scratch_mesh_f, scratch_mesh_t)
+    vi, wi = half_kick(v[i], w[i], fi, ti, fe, im, inv_i, g, damping, h)
+    vi, wi = half_kick(vi, wi, fi, ti, fe, im, inv_i, g, damping, h)
+    v[i] = vi
+    w[i] = wi
+    drift(i, vi, wi, h, x, x_at_build, half_skin_sq, check_domain, domain_lo, domain_hi, flags)
 
 
 # ----------------------------------------------------------------------------------------

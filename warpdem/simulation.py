@@ -7,10 +7,11 @@
 One step (velocity Verlet, as LIGGGHTS `nve/sphere`):
   advance clock and mesh kinematics -> mesh vertices -> first half kick + drift
   -> [rebuild, only if some particle or vertex moved more than half the skin: a conditional
-  graph node on CUDA, so the host never looks] -> particle/wall forces -> mesh forces
-  -> second half kick.
-Nothing in a step allocates or reads device memory from the host; on CUDA a block of
-`check_every` steps is captured once into a graph and replayed.
+  graph node on CUDA, so the host never looks] -> particle/wall forces and mesh forces
+  (on CUDA side by side on two streams) -> second half kick (which adds the mesh forces).
+Inside a block of steps the second half kick of one step and the first of the next are one
+kernel (same arithmetic). Nothing in a step allocates or reads device memory from the host;
+on CUDA a block of `check_every` steps is captured once into a graph and replayed.
 """
 
 from __future__ import annotations
@@ -300,6 +301,10 @@ class Simulation:
         rec("begin", dem.integrate_begin, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, self.x_at_build,
                                               half_skin_sq, check, lo, hi, st.particle_f, st.particle_t, st.particle_f_ext, st.particle_x,
                                               st.particle_v, st.particle_w, self.flags])
+        rec("end_begin", dem.integrate_end_begin, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt,
+                                                      self.x_at_build, half_skin_sq, check, lo, hi, st.particle_f, st.particle_t,
+                                                      st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_x,
+                                                      st.particle_v, st.particle_w, self.flags])
         rec("end", dem.integrate_end, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, st.particle_f,
                                           st.particle_t, st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_v,
                                           st.particle_w])
@@ -426,8 +431,21 @@ class Simulation:
         self._launch("end")
 
     def _block(self, steps):
-        for _ in range(steps):
-            self._step()
+        """`steps` steps, bitwise the same as `_step` repeated: inside the block, the second
+        half kick of one step and the first of the next run as one kernel (`end_begin`, after
+        the next step's clock and mesh pose, which it does not read), one pass over the
+        particles fewer per step."""
+        self._launch("clock")
+        self._launch("vertices")
+        self._launch("begin")
+        for k in range(steps):
+            wp.capture_if(self._rebuild_flag, on_true=self._rebuild)
+            self._forces()
+            if k < steps - 1:
+                self._launch("clock")
+                self._launch("vertices")
+                self._launch("end_begin")
+        self._launch("end")
 
     def run(self, steps: int):
         """Advance `steps` time steps, checking the device error flags every `check_every`."""
