@@ -31,7 +31,7 @@ for part in "$@"; do
     bench)
       timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
-        --mesh-stream ${BENCH_MESH_STREAM:-on} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
+        --mesh-stream ${BENCH_MESH_STREAM:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
     oldbench)
       # the same benchmark from the tree of an earlier commit in .devwarp/old (git archive), same card and packing
       timeout ${BENCH_SECONDS:-300} python3 .devwarp/old/bench/stirring.py --device cuda:0 --beads ${OLD_BEADS:-350000} \

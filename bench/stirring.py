@@ -225,7 +225,7 @@ def main():
     ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
     ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
-    ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="on",
+    ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
                     help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
@@ -253,7 +253,8 @@ def main():
                 x0 = start["particle_x"]
                 run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
                 run.sim.load_state(start)
-            for stream in (("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)):
+            modes = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
+            for stream in (modes if dev.is_cuda else ("off",)):
                 set_mesh_stream(run.sim, stream == "on")
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))

@@ -21,6 +21,9 @@ import warp as wp
 from .contact_law import coulomb_cap, hertz_normal_force, hertz_tangential_coefficients, tangential_spring_update
 from .geometry import closest_point_triangle, rotate_about_axis
 
+# no adjoints: nothing differentiates through the step, and CI compiles half the code
+wp.set_module_options({"enable_backward": False})
+
 FLAG_REBUILD = wp.constant(0)
 ERR_NEIGHBOR_OVERFLOW = wp.constant(1)
 ERR_MESH_CANDIDATE_OVERFLOW = wp.constant(2)
@@ -640,7 +643,10 @@ def wall_contact(
     return force, tq, s
 
 
-@wp.kernel
+# 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
+# kernel before it (78); uncapped the two passes take 92 (2 blocks). Capped, the sm_90 build
+# spills 24 bytes a thread (nvrtc, warp 1.19). Which is faster is not measured yet.
+@wp.kernel(cuda_max_registers=80)
 def particle_forces(
     # model
     radius: wp.array(dtype=float),
@@ -689,10 +695,6 @@ def particle_forces(
     pid_i = particle_id[i]
     xi = x[i]
     ri = radius[i]
-    vi = v[i]
-    wi = w[i]
-    im = inv_mass[i]
-    mat_i = material[i]
     fsum = wp.vec3(0.0)
     tsum = wp.vec3(0.0)
     nm = pairs.n_materials
@@ -713,48 +715,31 @@ def particle_forces(
             mask = mask & (mask - wp.int64(1))
             s = base + q
             j = nbr_index[s, i]
-            xj = x[j]
-            rj = radius[j]
-            # a, b in canonical order; x_j - x_i is bitwise -(x_i - x_j), so d is what x[a] - x[b] was
-            d = xi - xj
-            ra = ri
-            rb = rj
-            va = vi
-            vb = v[j]
-            wa = wi
-            wb = w[j]
-            ima = im
-            imb = inv_mass[j]
-            mat_a = mat_i
-            mat_b = material[j]
-            a_is_i = particle_id[j] > pid_i
-            if not a_is_i:
-                d = -d
-                ra = rj
-                rb = ri
-                va = vb
-                vb = vi
-                wa = wb
-                wb = wi
-                ima = imb
-                imb = im
-                mat_a = mat_b
-                mat_b = mat_i
+            # the partners' data is read again here rather than kept from above: fewer live
+            # registers (occupancy), and these reads hit the cache
+            a = i
+            b = j
+            if particle_id[j] < pid_i:
+                a = j
+                b = i
+            d = x[a] - x[b]
+            ra = radius[a]
+            rb = radius[b]
             rsum = wp.float64(ra) + wp.float64(rb)
             dist = wp.sqrt(wp.dot(d, d))
             delta = float(rsum - dist)
             n = wp.vec3(d / dist)
             if delta > max_overlap_fraction * (ra + rb):
                 flags[ERR_OVERLAP] = 1
-            k = mat_a * nm + mat_b
+            k = material[a] * nm + material[b]
             r_eff = ra * rb / (ra + rb)
-            m_eff = 1.0 / (ima + imb)
-            vr = va - vb
+            m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
+            vr = v[a] - v[b]
             vn = wp.dot(vr, n)
             vt = vr - n * vn
             ca = ra - 0.5 * delta
             cb = rb - 0.5 * delta
-            vtr = vt + wp.cross(n, wa * ca + wb * cb)
+            vtr = vt + wp.cross(n, w[a] * ca + w[b] * cb)
             beta = pairs.beta[k]
             fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
             kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
@@ -762,15 +747,18 @@ def particle_forces(
             ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
             pair_spring[s, i] = spring
             nxft = wp.cross(n, ft)
-            if a_is_i:
+            if a == i:
                 fsum = fsum + n * fn + ft
                 tsum = tsum - ca * nxft
                 if rec.enabled != 0:
-                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[j], n * fn + ft, d, flags)
+                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
             else:
                 fsum = fsum - n * fn - ft
                 tsum = tsum - cb * nxft
 
+    vi = v[i]
+    wi = w[i]
+    im = inv_mass[i]
     mi = float(0.0)
     if im > 0.0:
         mi = 1.0 / im

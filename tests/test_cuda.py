@@ -77,40 +77,14 @@ def test_coarse_graining_same_on_cpu_and_cuda(ref):
         np.testing.assert_allclose(b[k], a, rtol=1e-12, atol=1e-12 * np.abs(a).max())
 
 
-def _beads_on_turntable(mesh_stream, use_graph):
-    """The box column poured onto a turntable mesh (a disc turning at 20 rad/s just above the
-    floor), so that both force kernels have work in every step."""
-    import math
-
-    import warpdem as wd
-    from util import add_box
-
-    d, E = 2e-3, 1e7
-    mats = wd.MaterialTable()
-    p = mats.add(wd.Material("bead", E, 0.3, 2500.0))
-    w = mats.add(wd.Material("wall", math.inf, 0.3))
-    mats.set_pair(p, p, e=0.3, mu=0.5)
-    mats.set_pair(p, w, e=0.3, mu=0.3)
-    b = wd.ModelBuilder(mats)
-    n_side, layers = 6, 6
-    half = 0.5 * n_side * d * 1.05
-    rng = np.random.default_rng(3)
-    g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
-    x = (g + 0.5) * d * 1.05 - [half, half, -0.2e-3] + rng.uniform(-0.02, 0.02, g.shape) * d
-    b.add_particles(x, 0.5 * d, p)
-    add_box(b, half, w)
-    b.add_mesh(wd.disc(half, 48), w, pivot=(0, 0, 0.2e-3), axis=(0, 0, 1), omega=20.0)
-    cfg = wd.SimulationConfig(check_every=100, use_graph=use_graph, mesh_stream=mesh_stream,
-                              domain=((-2 * half, -2 * half, -d), (2 * half, 2 * half, 4 * layers * d)))
-    return wd.Simulation(b.finalize("cuda:0"), dt=0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3), config=cfg)
-
-
 def test_mesh_stream_equals_serial_forces():
     # The mesh kernel on a second stream (forked and joined inside the captured graph) writes
     # only its own near-slot buffers, which integrate_end adds: the same state bitwise as the
     # two force kernels one after the other, eagerly.
-    serial = _beads_on_turntable(mesh_stream=False, use_graph=False)
-    forked = _beads_on_turntable(mesh_stream=True, use_graph=True)
+    from util import beads_on_turntable
+
+    serial = beads_on_turntable("cuda:0", mesh_stream=False, use_graph=False)
+    forked = beads_on_turntable("cuda:0", mesh_stream=True, use_graph=True)
     assert forked._mesh_stream is not None and serial._mesh_stream is None
     serial.run(1500)
     forked.run(1500)

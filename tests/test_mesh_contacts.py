@@ -566,3 +566,23 @@ def test_analytic_plane_overlap_precision(device, E):
         # at rest: F_z = m g to 1e-5 at every step, delta = delta_H to 1e-4
         assert np.max(np.abs(np.array(fz) / mg - 1.0)) < 1e-5, surface
         assert r32 - sim.positions()[0, 2] == pytest.approx(d_h, rel=1e-4), surface
+
+
+def test_fused_half_kicks_equal_single_steps(device):
+    # Inside a block of steps the second half kick of a step and the first of the next run as
+    # one kernel (integrate_end_begin), which also adds the mesh kernel's forces from their
+    # near slots: the state is bitwise that of blocks of one step (begin, forces, end), with
+    # beads resting on a turning mesh so that every force kernel contributes.
+    from util import beads_on_turntable
+
+    fused = beads_on_turntable(device, check_every=100)
+    single = beads_on_turntable(device, check_every=1)
+    fused.run(1500)
+    single.run(1500)
+    assert single.diagnostics()["contacts_mesh"] > 20
+    assert fused.rebuilds == single.rebuilds > 1
+    np.testing.assert_array_equal(fused.positions(), single.positions())
+    np.testing.assert_array_equal(fused.velocities(), single.velocities())
+    np.testing.assert_array_equal(fused.forces(), single.forces())
+    # the torque on the disc is a float64 atomic sum: its order may differ on CUDA
+    np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)

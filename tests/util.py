@@ -62,3 +62,26 @@ def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wal
     cfg.domain = domain
     sim = wd.Simulation(b.finalize(device), dt=dt, config=cfg)
     return sim, b, half
+
+
+def beads_on_turntable(device, check_every=100, **cfg):
+    """A 6 x 6 x 6 column of 2 mm beads (E = 10 MPa) in a square box, poured onto a turntable
+    mesh (a disc turning at 20 rad/s just above the floor), so that the particle, wall and mesh
+    force kernels all have work in every step. cfg: further SimulationConfig settings."""
+    d, E = 2e-3, 1e7
+    mats = wd.MaterialTable()
+    p = mats.add(wd.Material("bead", E, 0.3, 2500.0))
+    w = mats.add(wd.Material("wall", math.inf, 0.3))
+    mats.set_pair(p, p, e=0.3, mu=0.5)
+    mats.set_pair(p, w, e=0.3, mu=0.3)
+    b = wd.ModelBuilder(mats)
+    n_side, layers = 6, 6
+    half = 0.5 * n_side * d * 1.05
+    rng = np.random.default_rng(3)
+    g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * d * 1.05 - [half, half, -0.2e-3] + rng.uniform(-0.02, 0.02, g.shape) * d
+    b.add_particles(x, 0.5 * d, p)
+    add_box(b, half, w)
+    b.add_mesh(wd.disc(half, 48), w, pivot=(0, 0, 0.2e-3), axis=(0, 0, 1), omega=20.0)
+    config = wd.SimulationConfig(check_every=check_every, domain=((-2 * half, -2 * half, -d), (2 * half, 2 * half, 4 * layers * d)), **cfg)
+    return wd.Simulation(b.finalize(device), dt=0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3), config=config)

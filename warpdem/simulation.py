@@ -64,7 +64,8 @@ class SimulationConfig:
         when particles keep their cells (a test aid for history keyed by slot).
     use_graph: capture steps into a CUDA graph on CUDA devices.
     mesh_stream: on CUDA, run the mesh-contact kernel on a second stream beside the particle
-        contacts (same results bitwise; off: one after the other).
+        contacts (the same results bitwise; off: one after the other). Off by default until a
+        GPU run has checked and timed it (tests/test_cuda.py, bench --mesh-stream both).
     """
 
     skin: float | None = None
@@ -80,7 +81,7 @@ class SimulationConfig:
     force_rebuild_every: int = 0
     alternate_sort: bool = False
     use_graph: bool = True
-    mesh_stream: bool = True
+    mesh_stream: bool = False
 
     def problems(self, d_max: float) -> list[str]:
         p = []
