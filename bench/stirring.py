@@ -180,6 +180,13 @@ def copy_bandwidth(device, nbytes=1 << 30, reps=10):
     return 2 * nbytes * reps / c.seconds
 
 
+def set_pair_passes(sim, passes):
+    """particle_forces with one or two walks over the slots (SimulationConfig.pair_two_pass);
+    re-captures."""
+    sim._launches["pforces"].set_param_by_name("two_pass", int(passes == 2))
+    sim._graph = None
+
+
 def set_mesh_stream(sim, on):
     """Mesh contacts on a second stream (SimulationConfig.mesh_stream) or not; re-captures."""
     sim._mesh_stream = wp.Stream(sim.device) if (on and sim.device.is_cuda and "mforces" in sim._launches) else None
@@ -225,6 +232,8 @@ def main():
     ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
     ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
+    ap.add_argument("--pair-passes", choices=("1", "2", "both"), default="both",
+                    help="particle_forces with one or two walks over the neighbour slots (both: one row each)")
     ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
                     help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
@@ -253,23 +262,26 @@ def main():
                 x0 = start["particle_x"]
                 run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
                 run.sim.load_state(start)
-            modes = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
-            for stream in (modes if dev.is_cuda else ("off",)):
+            streams = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
+            passes = (1, 2) if args.pair_passes == "both" else (int(args.pair_passes),)
+            for stream, npass in [(s, p) for s in (streams if dev.is_cuda else ("off",)) for p in passes]:
                 set_mesh_stream(run.sim, stream == "on")
+                set_pair_passes(run.sim, npass)
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
                 except Exception as exc:  # a failed capture must not lose the other rows
-                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}] failed: {exc!r}", flush=True)
+                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, {npass} pass(es)] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
+                rows[-1]["pair_passes"] = npass
             if args.json:
                 with open(args.json, "w") as fh:
                     json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
     print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
-    print(f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
+    print(f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'passes':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
     for r in rows:
-        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
+        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['pair_passes']:>6} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
               f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} {r['implied_bandwidth'] / 1e9:>6.0f} "
               f"{r['implied_bandwidth'] / bw:>7.1%}")
     print("\nkernel split (us per launch; rebuild per rebuild, times rebuilds per step in the share):")
@@ -277,7 +289,7 @@ def main():
         s = r["split_us"]
         per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
         parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
-        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
+        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}, {r['pair_passes']} pass(es)): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
 
 
 if __name__ == "__main__":

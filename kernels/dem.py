@@ -643,9 +643,74 @@ def wall_contact(
     return force, tq, s
 
 
+@wp.func
+def pair_contact(
+    i: int,
+    s: int,
+    pid_i: int,
+    radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    max_overlap_fraction: float,
+    h: float,
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
+    fsum: wp.vec3,
+    tsum: wp.vec3,
+):
+    """fsum, tsum plus the force [N] and torque [N m] on particle i from the touching partner
+    in its slot s (added term by term, in a fixed order), and the slot's new spring. The pair is evaluated in a canonical orientation (a = lower
+    persistent id), so both partners compute bitwise the same force and spring; the partners'
+    data is read here rather than passed in (fewer live registers; the reads hit the cache)."""
+    j = nbr_index[s, i]
+    a = i
+    b = j
+    if particle_id[j] < pid_i:
+        a = j
+        b = i
+    d = x[a] - x[b]
+    ra = radius[a]
+    rb = radius[b]
+    rsum = wp.float64(ra) + wp.float64(rb)
+    dist = wp.sqrt(wp.dot(d, d))
+    delta = float(rsum - dist)
+    n = wp.vec3(d / dist)
+    if delta > max_overlap_fraction * (ra + rb):
+        flags[ERR_OVERLAP] = 1
+    k = material[a] * pairs.n_materials + material[b]
+    r_eff = ra * rb / (ra + rb)
+    m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
+    vr = v[a] - v[b]
+    vn = wp.dot(vr, n)
+    vt = vr - n * vn
+    ca = ra - 0.5 * delta
+    cb = rb - 0.5 * delta
+    vtr = vt + wp.cross(n, w[a] * ca + w[b] * cb)
+    beta = pairs.beta[k]
+    fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
+    kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
+    spring = tangential_spring_update(pair_spring[s, i], vtr, n, h)
+    ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
+    pair_spring[s, i] = spring
+    nxft = wp.cross(n, ft)
+    if a == i:
+        if rec.enabled != 0:
+            record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
+        return fsum + n * fn + ft, tsum - ca * nxft
+    return fsum - n * fn - ft, tsum - cb * nxft
+
+
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
-# kernel before it (78); uncapped the two passes take 92 (2 blocks). Capped, the sm_90 build
-# spills 24 bytes a thread (nvrtc, warp 1.19). Which is faster is not measured yet.
+# kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
+# spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`). Which is faster on
+# a GPU is not measured yet.
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
     # model
@@ -660,6 +725,7 @@ def particle_forces(
     wall_radius: wp.array(dtype=wp.float64),
     wall_material: wp.array(dtype=wp.int32),
     max_overlap_fraction: float,
+    two_pass: int,
     dt: wp.array(dtype=wp.float64),
     # state in
     x: wp.array(dtype=wp.vec3d),
@@ -678,18 +744,18 @@ def particle_forces(
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
 ):
-    """One thread per particle gathers its particle-particle and analytic-wall forces.
+    """One thread per particle gathers its particle-particle and analytic-wall forces
+    (`pair_contact` for each touching slot, in slot order: the sum is deterministic without
+    atomics, and Newton's third law holds exactly).
 
-    Each pair is evaluated in a canonical orientation (a = lower persistent id), so both
-    partners compute bitwise the same force and spring: Newton's third law holds exactly and
-    the sum is deterministic without atomics. Springs are stored in that orientation.
-
-    The slots are walked in chunks of 32 in two passes: a cheap overlap test per slot (which
-    also clears the springs of open pairs), then the contact law for the touching slots only,
-    taken from a bit mask in slot order. About half the slots touch, at different slot
-    numbers in neighbouring threads, so evaluating the law inside the first loop left most of
-    a warp idle while the others ran it; taking the k-th touching slot of every thread
-    together keeps the warp on the same instructions. Summation order is unchanged."""
+    two_pass = 0: one walk over the slots, the contact law where a slot touches (the CPU
+    default). two_pass = 1 (the CUDA default): the slots in chunks of 32, first a cheap
+    overlap test per slot (clearing the springs of open pairs), then the law for the touching
+    slots only, taken in slot order from a bit mask. About half the slots touch, at different
+    slot numbers in neighbouring threads, so in one walk a warp runs the law with most of its
+    threads idle (Nsight Compute on the H100: 14.3 of 32 active); in two, the k-th contact of
+    every thread runs together. Both give bitwise the same result; two_pass is uniform over
+    the launch, so the branch costs nothing."""
     i = wp.tid()
     h = float(dt[0])
     pid_i = particle_id[i]
@@ -697,65 +763,36 @@ def particle_forces(
     ri = radius[i]
     fsum = wp.vec3(0.0)
     tsum = wp.vec3(0.0)
-    nm = pairs.n_materials
     count = nbr_count[i]
-    for base in range(0, count, 32):
-        mask = wp.int64(0)
-        for q in range(wp.min(32, count - base)):
-            j = nbr_index[base + q, i]
+    if two_pass == 0:
+        for s in range(count):
+            j = nbr_index[s, i]
             dq = xi - x[j]
             rs = wp.float64(ri) + wp.float64(radius[j])
             if wp.dot(dq, dq) < rs * rs:
-                mask = mask | (wp.int64(1) << wp.int64(q))
+                fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
+                                       x, v, w, nbr_index, pair_spring, flags, rec, fsum, tsum)
             else:
-                pair_spring[base + q, i] = wp.vec3(0.0)
-        for _t in range(wp.bit_count(mask)):
-            # lowest set bit: its slot, then clear it
-            q = wp.bit_count(mask ^ (mask - wp.int64(1))) - 1
-            mask = mask & (mask - wp.int64(1))
-            s = base + q
-            j = nbr_index[s, i]
-            # the partners' data is read again here rather than kept from above: fewer live
-            # registers (occupancy), and these reads hit the cache
-            a = i
-            b = j
-            if particle_id[j] < pid_i:
-                a = j
-                b = i
-            d = x[a] - x[b]
-            ra = radius[a]
-            rb = radius[b]
-            rsum = wp.float64(ra) + wp.float64(rb)
-            dist = wp.sqrt(wp.dot(d, d))
-            delta = float(rsum - dist)
-            n = wp.vec3(d / dist)
-            if delta > max_overlap_fraction * (ra + rb):
-                flags[ERR_OVERLAP] = 1
-            k = material[a] * nm + material[b]
-            r_eff = ra * rb / (ra + rb)
-            m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
-            vr = v[a] - v[b]
-            vn = wp.dot(vr, n)
-            vt = vr - n * vn
-            ca = ra - 0.5 * delta
-            cb = rb - 0.5 * delta
-            vtr = vt + wp.cross(n, w[a] * ca + w[b] * cb)
-            beta = pairs.beta[k]
-            fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
-            kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
-            spring = tangential_spring_update(pair_spring[s, i], vtr, n, h)
-            ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
-            pair_spring[s, i] = spring
-            nxft = wp.cross(n, ft)
-            if a == i:
-                fsum = fsum + n * fn + ft
-                tsum = tsum - ca * nxft
-                if rec.enabled != 0:
-                    record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
-            else:
-                fsum = fsum - n * fn - ft
-                tsum = tsum - cb * nxft
+                pair_spring[s, i] = wp.vec3(0.0)
+    else:
+        for base in range(0, count, 32):
+            mask = wp.int64(0)
+            for q in range(wp.min(32, count - base)):
+                j = nbr_index[base + q, i]
+                dq = xi - x[j]
+                rs = wp.float64(ri) + wp.float64(radius[j])
+                if wp.dot(dq, dq) < rs * rs:
+                    mask = mask | (wp.int64(1) << wp.int64(q))
+                else:
+                    pair_spring[base + q, i] = wp.vec3(0.0)
+            for _t in range(wp.bit_count(mask)):
+                # lowest set bit: its slot, then clear it
+                q = wp.bit_count(mask ^ (mask - wp.int64(1))) - 1
+                mask = mask & (mask - wp.int64(1))
+                fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
+                                       x, v, w, nbr_index, pair_spring, flags, rec, fsum, tsum)
 
+    nm = pairs.n_materials
     vi = v[i]
     wi = w[i]
     im = inv_mass[i]

@@ -586,3 +586,20 @@ def test_fused_half_kicks_equal_single_steps(device):
     np.testing.assert_array_equal(fused.forces(), single.forces())
     # the torque on the disc is a float64 atomic sum: its order may differ on CUDA
     np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)
+
+
+def test_pair_kernel_one_and_two_passes_agree_bitwise(device):
+    # particle_forces walks the neighbour slots once (contact law where a slot touches) or
+    # twice (overlap test, then the law for the touching slots from a bit mask): the same
+    # contacts in the same order, so bitwise the same state (springs included, via positions).
+    from util import beads_on_turntable
+
+    one = beads_on_turntable(device, pair_two_pass=False)
+    two = beads_on_turntable(device, pair_two_pass=True)
+    one.run(1500)
+    two.run(1500)
+    assert one.diagnostics()["contacts_particle"] > 100
+    assert one.rebuilds == two.rebuilds > 1
+    np.testing.assert_array_equal(one.positions(), two.positions())
+    np.testing.assert_array_equal(one.forces(), two.forces())
+    np.testing.assert_array_equal(one.get_state()["pair_spring"], two.get_state()["pair_spring"])

@@ -66,6 +66,9 @@ class SimulationConfig:
     mesh_stream: on CUDA, run the mesh-contact kernel on a second stream beside the particle
         contacts (the same results bitwise; off: one after the other). Off by default until a
         GPU run has checked and timed it (tests/test_cuda.py, bench --mesh-stream both).
+    pair_two_pass: walk each particle's neighbour slots twice (overlap test, then the contact
+        law for the touching ones) instead of once: bitwise the same forces, fewer idle threads
+        on a GPU, a little more work on a CPU core. Default (None): on CUDA only.
     """
 
     skin: float | None = None
@@ -82,6 +85,7 @@ class SimulationConfig:
     alternate_sort: bool = False
     use_graph: bool = True
     mesh_stream: bool = False
+    pair_two_pass: bool | None = None
 
     def problems(self, d_max: float) -> list[str]:
         p = []
@@ -310,7 +314,8 @@ class Simulation:
                                           st.particle_t, st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_v,
                                           st.particle_w])
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
-                                                m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt,
+                                                m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
+                                                int(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass), self.dt,
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
                                                 st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
         if m.mesh_count:
