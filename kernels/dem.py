@@ -157,6 +157,23 @@ def update_mesh_vertices(
         flags[FLAG_REBUILD] = 1
 
 
+@wp.struct
+class Integrator:
+    """What the half kicks and the drift read besides the state: masses, gravity, damping,
+    the time step and the rebuild and domain checks."""
+
+    inv_mass: wp.array(dtype=float)  # [1/kg], 0: fixed particle
+    inv_inertia: wp.array(dtype=float)  # [1/(kg m^2)]
+    gravity: wp.array(dtype=wp.vec3)  # [m/s^2], one element
+    damping: float  # [1/s]
+    dt: wp.array(dtype=wp.float64)  # [s], one element (a device array: graphs replay it)
+    x_at_build: wp.array(dtype=wp.vec3d)  # [m], positions at the last rebuild
+    half_skin_sq: wp.float64  # [m^2]
+    check_domain: int
+    domain_lo: wp.vec3d  # [m]
+    domain_hi: wp.vec3d  # [m]
+
+
 @wp.func
 def half_kick(vi: wp.vec3, wi: wp.vec3, fi: wp.vec3, ti: wp.vec3, fe: wp.vec3, im: float, inv_i: float, g: wp.vec3, damping: float, h: float):
     """v += a dt/2, w += alpha dt/2 with a = (f + f_ext)/m + g - damping v [m/s^2]."""
@@ -164,31 +181,19 @@ def half_kick(vi: wp.vec3, wi: wp.vec3, fi: wp.vec3, ti: wp.vec3, fe: wp.vec3, i
 
 
 @wp.func
-def drift(
-    i: int,
-    vi: wp.vec3,
-    wi: wp.vec3,
-    h: float,
-    x: wp.array(dtype=wp.vec3d),
-    x_at_build: wp.array(dtype=wp.vec3d),
-    half_skin_sq: wp.float64,
-    check_domain: int,
-    domain_lo: wp.vec3d,
-    domain_hi: wp.vec3d,
-    flags: wp.array(dtype=wp.int32),
-):
+def drift(i: int, vi: wp.vec3, wi: wp.vec3, h: float, p: Integrator, x: wp.array(dtype=wp.vec3d), flags: wp.array(dtype=wp.int32)):
     """x += v dt [m]; flags a NaN, a particle outside the domain, and a move of more than half
     the skin since the last build (FLAG_REBUILD)."""
     xi = x[i] + wp.vec3d(vi) * wp.float64(h)
     x[i] = xi
     if not (wp.isfinite(xi) and wp.isfinite(vi) and wp.isfinite(wi)):
         flags[ERR_NAN] = 1
-    if check_domain != 0:
+    if p.check_domain != 0:
         for k in range(3):
-            if xi[k] < domain_lo[k] or xi[k] > domain_hi[k]:
+            if xi[k] < p.domain_lo[k] or xi[k] > p.domain_hi[k]:
                 flags[ERR_LOST] = 1
-    d = xi - x_at_build[i]
-    if wp.dot(d, d) > half_skin_sq:
+    d = xi - p.x_at_build[i]
+    if wp.dot(d, d) > p.half_skin_sq:
         flags[FLAG_REBUILD] = 1
 
 
@@ -216,16 +221,7 @@ def total_force(
 
 @wp.kernel
 def integrate_begin(
-    inv_mass: wp.array(dtype=float),
-    inv_inertia: wp.array(dtype=float),
-    gravity: wp.array(dtype=wp.vec3),
-    damping: float,
-    dt: wp.array(dtype=wp.float64),
-    x_at_build: wp.array(dtype=wp.vec3d),
-    half_skin_sq: wp.float64,
-    check_domain: int,
-    domain_lo: wp.vec3d,
-    domain_hi: wp.vec3d,
+    p: Integrator,
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     f_ext: wp.array(dtype=wp.vec3),
@@ -240,23 +236,19 @@ def integrate_begin(
     Sets FLAG_REBUILD when the particle moved more than half the skin since the last build.
     """
     i = wp.tid()
-    im = inv_mass[i]
+    im = p.inv_mass[i]
     if im == 0.0:
         return
-    h = float(dt[0])
-    vi, wi = half_kick(v[i], w[i], f[i], torque[i], f_ext[i], im, inv_inertia[i], gravity[0], damping, h)
+    h = float(p.dt[0])
+    vi, wi = half_kick(v[i], w[i], f[i], torque[i], f_ext[i], im, p.inv_inertia[i], p.gravity[0], p.damping, h)
     v[i] = vi
     w[i] = wi
-    drift(i, vi, wi, h, x, x_at_build, half_skin_sq, check_domain, domain_lo, domain_hi, flags)
+    drift(i, vi, wi, h, p, x, flags)
 
 
 @wp.kernel
 def integrate_end(
-    inv_mass: wp.array(dtype=float),
-    inv_inertia: wp.array(dtype=float),
-    gravity: wp.array(dtype=wp.vec3),
-    damping: float,
-    dt: wp.array(dtype=wp.float64),
+    p: Integrator,
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     f_ext: wp.array(dtype=wp.vec3),
@@ -269,27 +261,18 @@ def integrate_end(
     """Velocity Verlet, second half: v += a dt/2 with the new forces (`total_force`: the mesh
     kernel leaves its forces in near slots, so that it can run beside the particle kernel)."""
     i = wp.tid()
-    im = inv_mass[i]
+    im = p.inv_mass[i]
     if im == 0.0:
         return
     fi, ti = total_force(i, f, torque, near_flag, scratch_mesh_f, scratch_mesh_t)
-    vi, wi = half_kick(v[i], w[i], fi, ti, f_ext[i], im, inv_inertia[i], gravity[0], damping, float(dt[0]))
+    vi, wi = half_kick(v[i], w[i], fi, ti, f_ext[i], im, p.inv_inertia[i], p.gravity[0], p.damping, float(p.dt[0]))
     v[i] = vi
     w[i] = wi
 
 
 @wp.kernel
 def integrate_end_begin(
-    inv_mass: wp.array(dtype=float),
-    inv_inertia: wp.array(dtype=float),
-    gravity: wp.array(dtype=wp.vec3),
-    damping: float,
-    dt: wp.array(dtype=wp.float64),
-    x_at_build: wp.array(dtype=wp.vec3d),
-    half_skin_sq: wp.float64,
-    check_domain: int,
-    domain_lo: wp.vec3d,
-    domain_hi: wp.vec3d,
+    p: Integrator,
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     f_ext: wp.array(dtype=wp.vec3),
@@ -305,19 +288,19 @@ def integrate_end_begin(
     block of steps: the same arithmetic in the same order (bitwise the same state), with the
     velocities, forces and masses read once instead of twice."""
     i = wp.tid()
-    im = inv_mass[i]
+    im = p.inv_mass[i]
     if im == 0.0:
         return
-    h = float(dt[0])
-    g = gravity[0]
-    inv_i = inv_inertia[i]
+    h = float(p.dt[0])
+    g = p.gravity[0]
+    inv_i = p.inv_inertia[i]
     fe = f_ext[i]
     fi, ti = total_force(i, f, torque, near_flag, scratch_mesh_f, scratch_mesh_t)
-    vi, wi = half_kick(v[i], w[i], fi, ti, fe, im, inv_i, g, damping, h)
-    vi, wi = half_kick(vi, wi, fi, ti, fe, im, inv_i, g, damping, h)
+    vi, wi = half_kick(v[i], w[i], fi, ti, fe, im, inv_i, g, p.damping, h)
+    vi, wi = half_kick(vi, wi, fi, ti, fe, im, inv_i, g, p.damping, h)
     v[i] = vi
     w[i] = wi
-    drift(i, vi, wi, h, x, x_at_build, half_skin_sq, check_domain, domain_lo, domain_hi, flags)
+    drift(i, vi, wi, h, p, x, flags)
 
 
 # ----------------------------------------------------------------------------------------

@@ -303,16 +303,16 @@ class Simulation:
         rec("vertices", dem.update_mesh_vertices, m.mesh_vertex_count, [m.vertex_local, m.vertex_mesh, m.mesh_pivot, m.mesh_axis, st.mesh_angle,
                                                                       st.mesh_offset, self.vertex_at_build, half_skin_sq, self.vertex_world, self.flags])
         lo, hi, check = self._domain
-        rec("begin", dem.integrate_begin, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, self.x_at_build,
-                                              half_skin_sq, check, lo, hi, st.particle_f, st.particle_t, st.particle_f_ext, st.particle_x,
-                                              st.particle_v, st.particle_w, self.flags])
-        rec("end_begin", dem.integrate_end_begin, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt,
-                                                      self.x_at_build, half_skin_sq, check, lo, hi, st.particle_f, st.particle_t,
-                                                      st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_x,
+        integ = dem.Integrator()
+        integ.inv_mass, integ.inv_inertia, integ.gravity = m.particle_inv_mass, m.particle_inv_inertia, m.gravity
+        integ.damping, integ.dt, integ.x_at_build, integ.half_skin_sq = float(cfg.damping), self.dt, self.x_at_build, half_skin_sq
+        integ.check_domain, integ.domain_lo, integ.domain_hi = check, lo, hi
+        rec("begin", dem.integrate_begin, n, [integ, st.particle_f, st.particle_t, st.particle_f_ext, st.particle_x, st.particle_v,
+                                              st.particle_w, self.flags])
+        mesh_f = [c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t]
+        rec("end_begin", dem.integrate_end_begin, n, [integ, st.particle_f, st.particle_t, st.particle_f_ext, *mesh_f, st.particle_x,
                                                       st.particle_v, st.particle_w, self.flags])
-        rec("end", dem.integrate_end, n, [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, float(cfg.damping), self.dt, st.particle_f,
-                                          st.particle_t, st.particle_f_ext, c.near_flag, c.scratch_mesh_f, c.scratch_mesh_t, st.particle_v,
-                                          st.particle_w])
+        rec("end", dem.integrate_end, n, [integ, st.particle_f, st.particle_t, st.particle_f_ext, *mesh_f, st.particle_v, st.particle_w])
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
                                                 int(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass), self.dt,
