@@ -180,19 +180,6 @@ def copy_bandwidth(device, nbytes=1 << 30, reps=10):
     return 2 * nbytes * reps / c.seconds
 
 
-def set_pair_passes(sim, passes):
-    """particle_forces with one or two walks over the slots (SimulationConfig.pair_two_pass);
-    re-captures."""
-    sim._launches["pforces"].set_param_by_name("two_pass", int(passes == 2))
-    sim._graph = None
-
-
-def set_mesh_stream(sim, on):
-    """Mesh contacts on a second stream (SimulationConfig.mesh_stream) or not; re-captures."""
-    sim._mesh_stream = wp.Stream(sim.device) if (on and sim.device.is_cuda and "mforces" in sim._launches) else None
-    sim._graph = None
-
-
 def time_stirring(run, how, skin, args, dev):
     """One table row: start the stirrer on the runner's packing, skip, time, split."""
     sim = run.sim
@@ -265,8 +252,8 @@ def main():
             streams = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
             passes = (1, 2) if args.pair_passes == "both" else (int(args.pair_passes),)
             for stream, npass in [(s, p) for s in (streams if dev.is_cuda else ("off",)) for p in passes]:
-                set_mesh_stream(run.sim, stream == "on")
-                set_pair_passes(run.sim, npass)
+                run.sim.set_mesh_stream(stream == "on")
+                run.sim.set_pair_two_pass(npass == 2)
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
                 except Exception as exc:  # a failed capture must not lose the other rows

@@ -1022,24 +1022,18 @@ def mesh_forces(
 
 @wp.kernel
 def apply_mesh_forces(
-    near_count: wp.array(dtype=wp.int32),
-    near_particle: wp.array(dtype=wp.int32),
     inv_mass: wp.array(dtype=float),
-    scratch_mesh_f: wp.array(dtype=wp.vec3),
-    scratch_mesh_t: wp.array(dtype=wp.vec3),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
+    near_flag: wp.array(dtype=wp.int32),
+    scratch_mesh_f: wp.array(dtype=wp.vec3),
+    scratch_mesh_t: wp.array(dtype=wp.vec3),
 ):
-    """Add the near slots' mesh forces to f and torque (the set-up evaluation; in a step
-    `integrate_end` does it)."""
-    k = wp.tid()
-    if k >= near_count[0]:
-        return
-    i = near_particle[k]
-    if inv_mass[i] == 0.0:
-        return
-    f[i] = f[i] + scratch_mesh_f[k]
-    torque[i] = torque[i] + scratch_mesh_t[k]
+    """`total_force` alone: the near slots' mesh forces added to f and torque (the set-up
+    evaluation; in a step the second half kick does it)."""
+    i = wp.tid()
+    if inv_mass[i] != 0.0:
+        total_force(i, f, torque, near_flag, scratch_mesh_f, scratch_mesh_t)
 
 
 @wp.kernel

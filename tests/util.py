@@ -41,9 +41,11 @@ def add_box(builder, half, wall_material):
             builder.add_plane(-half * nrm, nrm, wall_material)
 
 
-def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None):
+def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None, lift=0.0, extra=None):
     """Beads on a jittered lattice above the floor of a square box (4 planes + floor, all
-    frictional walls), ready to be poured. Returns (sim, mats, builder, box half-width)."""
+    frictional walls), ready to be poured; the lattice raised by `lift` [m], and
+    extra(builder, wall_material, half) adds to the model before it is finalised. Returns
+    (sim, builder, box half-width)."""
     mats = wd.MaterialTable()
     p = mats.add(wd.Material("bead", E, 0.3, 2500.0))
     w = mats.add(wd.Material("wall", math.inf, 0.3))
@@ -53,9 +55,11 @@ def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wal
     half = 0.5 * n_side * d * 1.05
     rng = np.random.default_rng(seed)
     g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
-    x = (g + 0.5) * d * 1.05 - [half, half, 0] + rng.uniform(-0.02, 0.02, g.shape) * d
+    x = (g + 0.5) * d * 1.05 - [half, half, -lift] + rng.uniform(-0.02, 0.02, g.shape) * d
     b.add_particles(x, 0.5 * d, p)
     add_box(b, half, w)
+    if extra is not None:
+        extra(b, w, half)
     dt = dt or 0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3)
     domain = ((-2 * half, -2 * half, -d), (2 * half, 2 * half, layers * d * 2))
     cfg = config or wd.SimulationConfig(damping=0.0)
@@ -65,23 +69,14 @@ def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wal
 
 
 def beads_on_turntable(device, check_every=100, **cfg):
-    """A 6 x 6 x 6 column of 2 mm beads (E = 10 MPa) in a square box, poured onto a turntable
-    mesh (a disc turning at 20 rad/s just above the floor), so that the particle, wall and mesh
-    force kernels all have work in every step. cfg: further SimulationConfig settings."""
-    d, E = 2e-3, 1e7
-    mats = wd.MaterialTable()
-    p = mats.add(wd.Material("bead", E, 0.3, 2500.0))
-    w = mats.add(wd.Material("wall", math.inf, 0.3))
-    mats.set_pair(p, p, e=0.3, mu=0.5)
-    mats.set_pair(p, w, e=0.3, mu=0.3)
-    b = wd.ModelBuilder(mats)
-    n_side, layers = 6, 6
-    half = 0.5 * n_side * d * 1.05
-    rng = np.random.default_rng(3)
-    g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side), np.arange(layers), indexing="ij"), -1).reshape(-1, 3)
-    x = (g + 0.5) * d * 1.05 - [half, half, -0.2e-3] + rng.uniform(-0.02, 0.02, g.shape) * d
-    b.add_particles(x, 0.5 * d, p)
-    add_box(b, half, w)
-    b.add_mesh(wd.disc(half, 48), w, pivot=(0, 0, 0.2e-3), axis=(0, 0, 1), omega=20.0)
-    config = wd.SimulationConfig(check_every=check_every, domain=((-2 * half, -2 * half, -d), (2 * half, 2 * half, 4 * layers * d)), **cfg)
-    return wd.Simulation(b.finalize(device), dt=0.1 * wd.rayleigh_time(0.5 * d, 2500.0, E, 0.3), config=config)
+    """The box column (6 x 6 x 6 beads of 2 mm, E = 10 MPa) poured onto a turntable mesh (a
+    disc turning at 20 rad/s 0.2 mm above the floor), so that the particle, wall and mesh force
+    kernels all have work in every step. cfg: further SimulationConfig settings."""
+    lift = 0.2e-3
+
+    def turntable(b, wall, half):
+        b.add_mesh(wd.disc(half, 48), wall, pivot=(0, 0, lift), axis=(0, 0, 1), omega=20.0)
+
+    sim, _, _ = box_column(device, n_side=6, layers=6, seed=3, lift=lift, extra=turntable,
+                           config=wd.SimulationConfig(check_every=check_every, **cfg))
+    return sim

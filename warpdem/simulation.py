@@ -219,8 +219,9 @@ class Simulation:
         self._setup_grid()
         self._setup_sort_buffers()
         self._record_launches()
-        self._mesh_stream = wp.Stream(dev) if (dev.is_cuda and cfg.mesh_stream and "mforces" in self._launches) else None
         self._graph = None
+        self.set_mesh_stream(cfg.mesh_stream)
+        self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
         self._rebuild()
@@ -315,7 +316,7 @@ class Simulation:
         rec("end", dem.integrate_end, n, [integ, st.particle_f, st.particle_t, st.particle_f_ext, *mesh_f, st.particle_v, st.particle_w])
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
-                                                int(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass), self.dt,
+                                                0, self.dt,  # two_pass: set_pair_two_pass
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
                                                 st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
         if m.mesh_count:
@@ -326,8 +327,8 @@ class Simulation:
                 self.dt, st.particle_x, st.particle_v, st.particle_w, c.near_count, c.near_particle, c.near_ntris, c.near_tris,
                 c.scratch_key, c.scratch_point, c.scratch_tri, c.scratch_spring, c.mesh_contact_key, c.mesh_contact_spring,
                 c.scratch_mesh_f, c.scratch_mesh_t, self.mesh_force, self.mesh_torque, self.flags, m.particle_id, self._rec_off])
-            rec("apply_mesh", dem.apply_mesh_forces, c.near_capacity, [c.near_count, c.near_particle, m.particle_inv_mass, c.scratch_mesh_f,
-                                                                    c.scratch_mesh_t, st.particle_f, st.particle_t])
+            rec("apply_mesh", dem.apply_mesh_forces, n, [m.particle_inv_mass, st.particle_f, st.particle_t, c.near_flag, c.scratch_mesh_f,
+                                                      c.scratch_mesh_t])
             rec("bounds", dem.mesh_bounds, m.mesh_count, [m.mesh_vertex_start, self.vertex_world, self.mesh_lo, self.mesh_hi])
             rec("candidates", dem.build_mesh_candidates, n, [st.particle_x, m.particle_radius, wp.float64(self.skin), m.mesh_tri_start, self.mesh_lo,
                                                              self.mesh_hi, m.tri_indices, self.vertex_world, c.near_count, c.near_particle,
@@ -496,6 +497,7 @@ class Simulation:
                     inputs[-1] = self._rec_on
                     self._rec_launches[name] = wp.launch(self._launch_kernels[name], dim=self._launch_dims[name], inputs=inputs,
                                                          device=self.device, record_cmd=True)
+            self.set_pair_two_pass(self._pair_two_pass)  # the recorded launch too
         self._rec_on.count.zero_()
         self._step(force_launches=list(self._rec_launches.values()))
         self.check()
@@ -526,6 +528,21 @@ class Simulation:
             raise SimulationError([ERROR_TEXT[k].format(**cfg) for k in bad], step=self.step_count)
 
     # ------------------------------------------------------------------ runtime parameters
+    def set_mesh_stream(self, on: bool):
+        """Mesh contacts on a second CUDA stream beside the particle contacts, or after them
+        (SimulationConfig.mesh_stream; no effect on the CPU or without a mesh). Re-captures."""
+        self._mesh_stream = wp.Stream(self.device) if (on and self.device.is_cuda and "mforces" in self._launches) else None
+        self._graph = None
+
+    def set_pair_two_pass(self, on: bool):
+        """particle_forces walking the neighbour slots twice or once (SimulationConfig.pair_two_pass;
+        the same forces bitwise). Re-captures."""
+        self._pair_two_pass = int(bool(on))
+        for launches in (self._launches, getattr(self, "_rec_launches", {})):
+            if "pforces" in launches:
+                launches["pforces"].set_param_by_name("two_pass", self._pair_two_pass)
+        self._graph = None
+
     def set_dt(self, dt: float):
         """Change the time step [s]; takes effect at the next step (also inside a captured graph)."""
         if not (dt > 0 and math.isfinite(dt)):
