@@ -64,8 +64,8 @@ class SimulationConfig:
         when particles keep their cells (a test aid for history keyed by slot).
     use_graph: capture steps into a CUDA graph on CUDA devices.
     mesh_stream: on CUDA, run the mesh-contact kernel on a second stream beside the particle
-        contacts (the same results bitwise; off: one after the other). Off by default until a
-        GPU run has checked and timed it (tests/test_cuda.py, bench --mesh-stream both).
+        contacts (the same results bitwise; off: one after the other). Default (None): on
+        CUDA, where it saves ~40 us of a 320 us step at 350k beads (H100, bench/RESULTS.md).
     pair_two_pass: walk each particle's neighbour slots twice (overlap test, then the contact
         law for the touching ones) instead of once: bitwise the same forces, fewer idle threads
         on a GPU, a little more work on a CPU core. Default (None): on CUDA only.
@@ -84,7 +84,7 @@ class SimulationConfig:
     force_rebuild_every: int = 0
     alternate_sort: bool = False
     use_graph: bool = True
-    mesh_stream: bool = False
+    mesh_stream: bool | None = None
     pair_two_pass: bool | None = None
 
     def problems(self, d_max: float) -> list[str]:
@@ -220,7 +220,7 @@ class Simulation:
         self._setup_sort_buffers()
         self._record_launches()
         self._graph = None
-        self.set_mesh_stream(cfg.mesh_stream)
+        self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
         self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
