@@ -4,7 +4,7 @@
 #             .devwarp/cpu_reference.npz, written here by `python tests/cpu_reference.py ...`,
 #             because the GPU machine's packed warp has no CPU backend)
 #   bench     the stirring benchmark against the naive step, 50k / 350k / 1M beads (issue 5)
-#   oldbench  the same benchmark run from .devwarp/old (an earlier commit's tree): the baseline, same call
+#   oldbench  the same benchmark run from $OLD_TREE (default .devwarp/old, an earlier commit's tree): the baseline, same call
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
@@ -33,10 +33,12 @@ for part in "$@"; do
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
         --mesh-stream ${BENCH_MESH_STREAM:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
     oldbench)
-      # the same benchmark from the tree of an earlier commit in .devwarp/old (git archive), same card and packing
-      timeout ${BENCH_SECONDS:-300} python3 .devwarp/old/bench/stirring.py --device cuda:0 --beads ${OLD_BEADS:-350000} \
-        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_old.json" --skins ${BENCH_SKINS:-0.2} \
-        2>&1 | tee "$OUT/stirring_old.log" | tail -12 ;;
+      # the same benchmark from another tree (OLD_TREE, default .devwarp/old: an earlier commit's git archive, or a
+      # variant of this one), same card and packing
+      tree=${OLD_TREE:-.devwarp/old}; tag=$(basename "$tree")
+      timeout ${BENCH_SECONDS:-300} python3 "$tree/bench/stirring.py" --device cuda:0 --beads ${OLD_BEADS:-350000} \
+        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_$tag.json" --skins ${BENCH_SKINS:-0.2} \
+        2>&1 | tee "$OUT/stirring_$tag.log" | tail -12 ;;
     skins)
       timeout ${SKINS_SECONDS:-150} python3 bench/stirring.py --device cuda:0 --beads 350000 --skins 0.2,0.1,0.05 \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_skins.json" 2>&1 | tee "$OUT/stirring_skins.log" | tail -12 ;;

@@ -692,8 +692,8 @@ def pair_contact(
 
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
-# spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`). Which is faster on
-# a GPU is not measured yet.
+# spills 32 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 40 with an int64
+# slot mask). Capped against uncapped on the H100: bench/RESULTS.md, sixth session.
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
     # model
@@ -759,19 +759,19 @@ def particle_forces(
                 pair_spring[s, i] = wp.vec3(0.0)
     else:
         for base in range(0, count, 32):
-            mask = wp.int64(0)
+            mask = wp.uint32(0)
             for q in range(wp.min(32, count - base)):
                 j = nbr_index[base + q, i]
                 dq = xi - x[j]
                 rs = wp.float64(ri) + wp.float64(radius[j])
                 if wp.dot(dq, dq) < rs * rs:
-                    mask = mask | (wp.int64(1) << wp.int64(q))
+                    mask = mask | (wp.uint32(1) << wp.uint32(q))
                 else:
                     pair_spring[base + q, i] = wp.vec3(0.0)
             for _t in range(wp.bit_count(mask)):
                 # lowest set bit: its slot, then clear it
-                q = wp.bit_count(mask ^ (mask - wp.int64(1))) - 1
-                mask = mask & (mask - wp.int64(1))
+                q = wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1
+                mask = mask & (mask - wp.uint32(1))
                 fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                        x, v, w, nbr_index, pair_spring, flags, rec, fsum, tsum)
 
