@@ -121,7 +121,7 @@ def kernel_split(sim, reps):
     saved = sim.exact_state()
     groups = {
         "integration": ["clock", "vertices", "end_begin"],  # a step inside a block (Simulation._block)
-        "particle contacts": ["pforces"],
+        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else ["pforces"],
         "mesh contacts": ["mforces"],
     }
     out = {}
@@ -223,6 +223,8 @@ def main():
                     help="particle_forces with one or two walks over the neighbour slots (both: one row each)")
     ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
                     help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
+    ap.add_argument("--pair-once", choices=("on", "off", "both"), default="both",
+                    help="each particle pair evaluated once (SimulationConfig.pair_once) or by both partners (both: one row each)")
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
     wp.config.quiet = True
@@ -251,24 +253,28 @@ def main():
                 run.sim.load_state(start)
             streams = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
             passes = (1, 2) if args.pair_passes == "both" else (int(args.pair_passes),)
-            for stream, npass in [(s, p) for s in (streams if dev.is_cuda else ("off",)) for p in passes]:
+            onces = ("off", "on") if args.pair_once == "both" else (args.pair_once,)
+            for stream, once, npass in [(s, o, p) for s in (streams if dev.is_cuda else ("off",)) for o in onces
+                                        for p in (passes if o == "off" else (2,))]:  # pair_once has its own walk
                 run.sim.set_mesh_stream(stream == "on")
                 run.sim.set_pair_two_pass(npass == 2)
+                run.sim.set_pair_once(once == "on")
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
                 except Exception as exc:  # a failed capture must not lose the other rows
-                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, {npass} pass(es)] failed: {exc!r}", flush=True)
+                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, once {once}, {npass} pass(es)] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
-                rows[-1]["pair_passes"] = npass
+                rows[-1]["pair_passes"] = npass if once == "off" else "-"
+                rows[-1]["pair_once"] = once
             if args.json:
                 with open(args.json, "w") as fh:
                     json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
     print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
-    print(f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'passes':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
+    print(f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'once':>4} {'passes':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
     for r in rows:
-        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['pair_passes']:>6} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
+        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['pair_once']:>4} {r['pair_passes']:>6} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
               f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} {r['implied_bandwidth'] / 1e9:>6.0f} "
               f"{r['implied_bandwidth'] / bw:>7.1%}")
     print("\nkernel split (us per launch; rebuild per rebuild, times rebuilds per step in the share):")
@@ -276,7 +282,7 @@ def main():
         s = r["split_us"]
         per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
         parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
-        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}, {r['pair_passes']} pass(es)): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
+        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}, pair once {r['pair_once']}, {r['pair_passes']} pass(es)): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
 
 
 if __name__ == "__main__":

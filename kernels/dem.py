@@ -364,15 +364,18 @@ def stash_pair_history(
     stash_partner: wp.array2d(dtype=wp.int32),
     stash_spring: wp.array2d(dtype=wp.vec3),
 ):
-    """Before re-sorting: copy each particle's non-zero springs, keyed by the partner's
-    persistent id, into the new storage slot k (old slot perm[k])."""
+    """Before re-sorting: copy each particle's non-zero springs with partners of higher
+    persistent id (the pair's own orientation, the one `remap_pair_history` reads), keyed by
+    the partner's id, into the new storage slot k (old slot perm[k])."""
     k = wp.tid()
     p = perm[k]
+    pid_p = particle_id[p]
     count = int(0)
     for s in range(nbr_count[p]):
         spring = pair_spring[s, p]
-        if wp.length_sq(spring) > 0.0:
-            stash_partner[count, k] = particle_id[nbr_index[s, p]]
+        pid_q = particle_id[nbr_index[s, p]]
+        if wp.length_sq(spring) > 0.0 and pid_q > pid_p:
+            stash_partner[count, k] = pid_q
             stash_spring[count, k] = spring
             count += 1
     stash_count[k] = count
@@ -456,16 +459,50 @@ def remap_pair_history(
     stash_spring: wp.array2d(dtype=wp.vec3),
     pair_spring: wp.array2d(dtype=wp.vec3),
 ):
-    """After the new list is built: put each stashed spring into the slot of its partner."""
+    """After the new list is built: put each stashed spring into the slot of its partner,
+    from the stash of the pair's lower-id particle (the two sides' springs are equal when
+    both partners evaluate the pair; with pair_once only that side's is kept up to date)."""
     i = wp.tid()
-    ns = stash_count[i]
+    pid_i = particle_id[i]
     for s in range(nbr_count[i]):
-        pid = particle_id[nbr_index[s, i]]
+        j = nbr_index[s, i]
+        pid_j = particle_id[j]
+        lo = i
+        key = pid_j
+        if pid_j < pid_i:
+            lo = j
+            key = pid_i
         spring = wp.vec3(0.0)
-        for q in range(ns):
-            if stash_partner[q, i] == pid:
-                spring = stash_spring[q, i]
+        for q in range(stash_count[lo]):
+            if stash_partner[q, lo] == key:
+                spring = stash_spring[q, lo]
         pair_spring[s, i] = spring
+
+
+@wp.kernel
+def build_pair_mirror(
+    particle_id: wp.array(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    pair_side: wp.array(dtype=wp.int64),
+    pair_mirror: wp.array2d(dtype=wp.int32),
+):
+    """For pair_once, after a rebuild: bit s of pair_side[i] is set when the neighbour in
+    slot s has the lower persistent id (it evaluates the pair), and pair_mirror[s, i] is then
+    the slot of i in that neighbour's list (-1 if missing: only after a list overflow)."""
+    i = wp.tid()
+    pid_i = particle_id[i]
+    side = wp.int64(0)
+    for s in range(nbr_count[i]):
+        j = nbr_index[s, i]
+        if particle_id[j] < pid_i:
+            side = side | (wp.int64(1) << wp.int64(s))
+            m = int(-1)
+            for q in range(nbr_count[j]):
+                if nbr_index[q, j] == i:
+                    m = q
+            pair_mirror[s, i] = m
+    pair_side[i] = side
 
 
 @wp.kernel
@@ -626,6 +663,11 @@ def wall_contact(
     return force, tq, s
 
 
+# pair_once: the record a pair's lower-id particle leaves for its partner: the force on
+# itself [N] (0-2), n x ft [N] (3-5), the overlap [m] (6); 32 bytes, one sector to gather
+vec8f = wp.types.vector(length=8, dtype=wp.float32)
+
+
 @wp.func
 def pair_contact(
     i: int,
@@ -645,13 +687,17 @@ def pair_contact(
     pair_spring: wp.array2d(dtype=wp.vec3),
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
+    once: int,
+    pair_out: wp.array2d(dtype=vec8f),
     fsum: wp.vec3,
     tsum: wp.vec3,
 ):
     """fsum, tsum plus the force [N] and torque [N m] on particle i from the touching partner
     in its slot s (added term by term, in a fixed order), and the slot's new spring. The pair is evaluated in a canonical orientation (a = lower
     persistent id), so both partners compute bitwise the same force and spring; the partners'
-    data is read here rather than passed in (fewer live registers; the reads hit the cache)."""
+    data is read here rather than passed in (fewer live registers; the reads hit the cache).
+    once != 0 (pair_once; then i is a): the force on a is added as one vector and stored with
+    n x ft and the overlap in pair_out[s, i], for b to subtract (`add_mirrored_pair_forces`)."""
     j = nbr_index[s, i]
     a = i
     b = j
@@ -683,6 +729,12 @@ def pair_contact(
     ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
     pair_spring[s, i] = spring
     nxft = wp.cross(n, ft)
+    if once != 0:
+        force = n * fn + ft
+        pair_out[s, i] = vec8f(force[0], force[1], force[2], nxft[0], nxft[1], nxft[2], delta, 0.0)
+        if rec.enabled != 0:
+            record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], force, d, flags)
+        return fsum + force, tsum - ca * nxft
     if a == i:
         if rec.enabled != 0:
             record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
@@ -709,6 +761,7 @@ def particle_forces(
     wall_material: wp.array(dtype=wp.int32),
     max_overlap_fraction: float,
     two_pass: int,
+    once: int,
     dt: wp.array(dtype=wp.float64),
     # state in
     x: wp.array(dtype=wp.vec3d),
@@ -716,10 +769,13 @@ def particle_forces(
     w: wp.array(dtype=wp.vec3),
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
+    pair_side: wp.array(dtype=wp.int64),
     # state in/out
     pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
     # out
+    pair_touch: wp.array(dtype=wp.int64),
+    pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     wall_force: wp.array(dtype=wp.vec3d),
@@ -738,7 +794,12 @@ def particle_forces(
     slot numbers in neighbouring threads, so in one walk a warp runs the law with most of its
     threads idle (Nsight Compute on the H100: 14.3 of 32 active); in two, the k-th contact of
     every thread runs together. Both give bitwise the same result; two_pass is uniform over
-    the launch, so the branch costs nothing."""
+    the launch, so the branch costs nothing.
+
+    once = 1 (SimulationConfig.pair_once): each pair is evaluated by its lower-id particle
+    only (the slots not flagged in pair_side), which adds its force and stores it for the
+    partner (pair_touch, pair_out); `add_mirrored_pair_forces` then subtracts it from
+    the partner: half the contact laws, still no atomics, an exact action-reaction."""
     i = wp.tid()
     h = float(dt[0])
     pid_i = particle_id[i]
@@ -747,14 +808,33 @@ def particle_forces(
     fsum = wp.vec3(0.0)
     tsum = wp.vec3(0.0)
     count = nbr_count[i]
-    if two_pass == 0:
+    if once != 0:
+        side = pair_side[i]
+        touch = wp.int64(0)
+        for s in range(count):
+            bit = wp.int64(1) << wp.int64(s)
+            if (side & bit) == wp.int64(0):
+                j = nbr_index[s, i]
+                dq = xi - x[j]
+                rs = wp.float64(ri) + wp.float64(radius[j])
+                if wp.dot(dq, dq) < rs * rs:
+                    touch = touch | bit
+                else:
+                    pair_spring[s, i] = wp.vec3(0.0)
+        pair_touch[i] = touch
+        for _t in range(wp.bit_count(touch)):
+            s = wp.bit_count(touch ^ (touch - wp.int64(1))) - 1
+            touch = touch & (touch - wp.int64(1))
+            fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
+                                      x, v, w, nbr_index, pair_spring, flags, rec, 1, pair_out, fsum, tsum)
+    elif two_pass == 0:
         for s in range(count):
             j = nbr_index[s, i]
             dq = xi - x[j]
             rs = wp.float64(ri) + wp.float64(radius[j])
             if wp.dot(dq, dq) < rs * rs:
                 fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                       x, v, w, nbr_index, pair_spring, flags, rec, fsum, tsum)
+                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_out, fsum, tsum)
             else:
                 pair_spring[s, i] = wp.vec3(0.0)
     else:
@@ -773,7 +853,7 @@ def particle_forces(
                 q = wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1
                 mask = mask & (mask - wp.uint32(1))
                 fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                       x, v, w, nbr_index, pair_spring, flags, rec, fsum, tsum)
+                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_out, fsum, tsum)
 
     nm = pairs.n_materials
     vi = v[i]
@@ -802,6 +882,41 @@ def particle_forces(
                 record_contact(rec, CONTACT_WALL, pid_i, wl, force, wp.vec3d(n) * gap, flags)
         else:
             wall_spring[wl, i] = wp.vec3(0.0)
+    f[i] = fsum
+    torque[i] = tsum
+
+
+@wp.kernel
+def add_mirrored_pair_forces(
+    radius: wp.array(dtype=float),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    pair_side: wp.array(dtype=wp.int64),
+    pair_mirror: wp.array2d(dtype=wp.int32),
+    pair_touch: wp.array(dtype=wp.int64),
+    pair_out: wp.array2d(dtype=vec8f),
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+):
+    """pair_once, after particle_forces: each particle subtracts the forces its lower-id
+    partners computed for their touching pairs (slot order: a deterministic sum) and adds the
+    torque -(r - overlap/2) n x ft about its own centre."""
+    i = wp.tid()
+    side = pair_side[i]
+    if side == wp.int64(0):
+        return
+    ri = radius[i]
+    fsum = f[i]
+    tsum = torque[i]
+    for s in range(nbr_count[i]):
+        if (side & (wp.int64(1) << wp.int64(s))) != wp.int64(0):
+            j = nbr_index[s, i]
+            m = pair_mirror[s, i]
+            if m >= 0:
+                if (pair_touch[j] & (wp.int64(1) << wp.int64(m))) != wp.int64(0):
+                    o = pair_out[m, j]
+                    fsum = fsum - wp.vec3(o[0], o[1], o[2])
+                    tsum = tsum - (ri - 0.5 * o[6]) * wp.vec3(o[3], o[4], o[5])
     f[i] = fsum
     torque[i] = tsum
 

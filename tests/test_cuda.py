@@ -92,3 +92,26 @@ def test_mesh_stream_equals_serial_forces():
     assert forked.rebuilds == serial.rebuilds > 1
     np.testing.assert_array_equal(forked.positions(), serial.positions())
     np.testing.assert_array_equal(forked.forces(), serial.forces())
+
+
+def test_pair_once_graph_equals_eager():
+    # pair_once on CUDA: particle_forces then add_mirrored_pair_forces, captured with the mesh
+    # stream, bitwise equal to the same eager steps (no atomics in either kernel), and its
+    # forces within float32 summation rounding of both-sides evaluation of the same state
+    # (tests/test_mesh_contacts.py::test_pair_once_equals_both_sides states the bound).
+    from util import beads_on_turntable
+
+    eager = beads_on_turntable("cuda:0", pair_once=True, mesh_stream=False, use_graph=False)
+    graph = beads_on_turntable("cuda:0", pair_once=True, mesh_stream=True, use_graph=True)
+    eager.run(1500)
+    graph.run(1500)
+    assert graph.rebuilds == eager.rebuilds > 1
+    np.testing.assert_array_equal(graph.positions(), eager.positions())
+    np.testing.assert_array_equal(graph.forces(), eager.forces())
+    saved = eager.exact_state()
+    eager.run(1)
+    once = eager.forces()
+    eager.set_pair_once(False)
+    eager.restore_exact_state(saved)
+    eager.run(1)
+    np.testing.assert_allclose(once, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())

@@ -603,3 +603,30 @@ def test_pair_kernel_one_and_two_passes_agree_bitwise(device):
     np.testing.assert_array_equal(one.positions(), two.positions())
     np.testing.assert_array_equal(one.forces(), two.forces())
     np.testing.assert_array_equal(one.get_state()["pair_spring"], two.get_state()["pair_spring"])
+
+
+def test_pair_once_equals_both_sides(device):
+    # pair_once: each pair evaluated by its lower-id particle, which stores the force for the
+    # partner to subtract. The same contacts and the same contact law on the same inputs, so
+    # the springs are bitwise those of both-sides evaluation; the per-particle sums run in
+    # another order: a sum of k float32 terms is exact to k * eps_32 * sum|terms| (k <= 12
+    # here, eps_32 = 6e-8), so forces and torques agree to 1e-6 of the largest.
+    from util import beads_on_turntable
+
+    sim = beads_on_turntable(device)
+    sim.run(1500)
+    assert sim.diagnostics()["contacts_particle"] > 100
+    saved = sim.exact_state()
+    sim.run(1)
+    ref = sim.get_state()
+    sim.set_pair_once(True)
+    sim.restore_exact_state(saved)
+    sim.run(1)
+    once = sim.get_state()
+    np.testing.assert_array_equal(once["particle_x"], ref["particle_x"])  # the drift uses the step's start forces
+    np.testing.assert_array_equal(once["pair_ids"], ref["pair_ids"])
+    np.testing.assert_array_equal(once["pair_spring"], ref["pair_spring"])
+    for k in ("particle_f", "particle_t"):
+        scale = np.abs(ref[k]).max()
+        np.testing.assert_allclose(once[k], ref[k], rtol=0, atol=1e-6 * scale)
+    # that the history survives rebuilds with pair_once: tests/test_packing.py

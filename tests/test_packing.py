@@ -43,18 +43,20 @@ def test_pair_forces_obey_newton_three(settled):
     np.testing.assert_allclose(total, -sim.wall_forces().sum(axis=0), atol=1e-5 * weight)
 
 
-def test_history_survives_rebuilds_resorting_and_reload(settled, device):
+@pytest.mark.parametrize("pair_once", [False, True], ids=["both_sides", "pair_once"])
+def test_history_survives_rebuilds_resorting_and_reload(settled, device, pair_once):
     # The settled state is saved and loaded into (a) a plain simulation and (b) one that
     # rebuilds its lists every 3 steps and reverses both the storage order and every
     # particle's neighbour-slot order at each rebuild. Static friction holds the column only
     # if every spring follows its pair: with springs dropped at rebuilds the beads creep by
     # ~0.2 d and net forces change by ~1 m g within 3000 steps (measured). With history kept,
     # only the float32 summation order differs: measured 1.6e-7 N (1.6e-3 m g), not growing.
-    # Bounds: 1e-2 m g on every bead's net contact force and 1e-8 m on positions.
+    # Bounds: 1e-2 m g on every bead's net contact force and 1e-8 m on positions. With
+    # pair_once in (b), its springs are carried only by the pair's lower-id side.
     state = settled.get_state()
     cfg = dict(damping=20.0, check_every=500)
     a, _, _ = box_column(device, config=wd.SimulationConfig(**cfg))
-    b, _, _ = box_column(device, config=wd.SimulationConfig(force_rebuild_every=3, alternate_sort=True, **cfg))
+    b, _, _ = box_column(device, config=wd.SimulationConfig(force_rebuild_every=3, alternate_sort=True, pair_once=pair_once, **cfg))
     a.load_state(state)
     b.load_state(state)
     for sim in (a, b):  # the round trip is exact

@@ -69,6 +69,11 @@ class SimulationConfig:
     pair_two_pass: walk each particle's neighbour slots twice (overlap test, then the contact
         law for the touching ones) instead of once: bitwise the same forces, fewer idle threads
         on a GPU, a little more work on a CPU core. Default (None): on CUDA only.
+    pair_once: evaluate each particle pair once, by its lower-id particle, which stores the
+        force for the partner to subtract (a second, short kernel), instead of once by each
+        partner: half the contact laws, the same physics (forces equal to float32 rounding:
+        the sums run in another order), 32 B more per bead and neighbour slot. Needs
+        max_neighbors <= 64. Default (None): off.
     """
 
     skin: float | None = None
@@ -86,6 +91,7 @@ class SimulationConfig:
     use_graph: bool = True
     mesh_stream: bool | None = None
     pair_two_pass: bool | None = None
+    pair_once: bool | None = None
 
     def problems(self, d_max: float) -> list[str]:
         p = []
@@ -95,6 +101,8 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
+        if self.pair_once and self.max_neighbors > 64:
+            p.append(f"max_neighbors = {self.max_neighbors!r}: pair_once allows at most 64 (a bit mask per particle); lower it or set pair_once = False")
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
             val = getattr(self, name)
             if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):
@@ -149,6 +157,16 @@ class Contacts:
         self.nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
+        # pair_once (allocated when it may be used): slots whose partner evaluates the pair and
+        # that partner's slot of ours (rebuilt with the list), the pairs evaluated this step
+        # (bit per slot) and their records (force on the lower-id particle [N], n x ft [N], overlap [m])
+        self.pair_once_capable = M <= 64
+        Mo = M if self.pair_once_capable else 1
+        no = n if self.pair_once_capable else 1
+        self.pair_side = wp.zeros(no, dtype=wp.int64, device=dev)
+        self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
+        self.pair_touch = wp.zeros(no, dtype=wp.int64, device=dev)
+        self.pair_out = wp.zeros((Mo, no), dtype=dem.vec8f, device=dev)
         self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.stash_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
@@ -222,6 +240,8 @@ class Simulation:
         self._graph = None
         self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
         self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
+        self._pair_once = False
+        self.set_pair_once(bool(cfg.pair_once))
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
         self._rebuild()
@@ -316,9 +336,14 @@ class Simulation:
         rec("end", dem.integrate_end, n, [integ, st.particle_f, st.particle_t, st.particle_f_ext, *mesh_f, st.particle_v, st.particle_w])
         rec("pforces", dem.particle_forces, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind,
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
-                                                0, self.dt,  # two_pass: set_pair_two_pass
-                                                st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_spring, c.wall_spring,
+                                                0, 0, self.dt,  # two_pass, once: set_pair_two_pass, set_pair_once
+                                                st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
+                                                c.pair_spring, c.wall_spring, c.pair_touch, c.pair_out,
                                                 st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
+        if c.pair_once_capable:
+            rec("pmirror", dem.add_mirrored_pair_forces, n, [m.particle_radius, c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror,
+                                                             c.pair_touch, c.pair_out, st.particle_f, st.particle_t])
+            rec("pair_mirror", dem.build_pair_mirror, n, [m.particle_id, c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror])
         if m.mesh_count:
             rec("mforces", dem.mesh_forces, c.near_capacity, [
                 m.particle_radius, m.particle_inv_mass, m.particle_material, m.pairs, m.tri_indices, m.tri_edges, m.tri_group, m.tri_mesh,
@@ -384,6 +409,8 @@ class Simulation:
         self._launch("ranges")
         self._launch("neighbors")
         self._launch("remap")
+        if self._pair_once:
+            self._launch("pair_mirror")
         if m.mesh_count:
             self._launch("bounds")
             self.contacts.near_count.zero_()
@@ -409,14 +436,21 @@ class Simulation:
         start before the particle kernel fills the multiprocessors."""
         side = self._mesh_stream
         if side is None:
-            self._launch("pforces")
+            self._pair_forces()
             self._launch("mforces")
             return
         main = wp.get_stream(self.device)
         side.wait_stream(main)
         self._launches["mforces"].launch(stream=side)
-        self._launch("pforces")
+        self._pair_forces()
         main.wait_stream(side)
+
+    def _pair_forces(self, launch=None):
+        """particle_forces (or its recording twin `launch`), then with pair_once the partners'
+        share of each pair."""
+        (launch or self._launches["pforces"]).launch()
+        if self._pair_once:
+            self._launch("pmirror")
 
     def _initial_forces(self):
         self.dt.fill_(0.0)  # springs do not advance during the set-up evaluation
@@ -433,8 +467,9 @@ class Simulation:
         if force_launches is None:
             self._forces()
         else:
-            for launch in force_launches:
-                launch.launch()
+            self._pair_forces(force_launches["pforces"])
+            if "mforces" in force_launches:
+                force_launches["mforces"].launch()
         self._launch("end")
 
     def _block(self, steps):
@@ -498,8 +533,9 @@ class Simulation:
                     self._rec_launches[name] = wp.launch(self._launch_kernels[name], dim=self._launch_dims[name], inputs=inputs,
                                                          device=self.device, record_cmd=True)
             self.set_pair_two_pass(self._pair_two_pass)  # the recorded launch too
+            self.set_pair_once(self._pair_once)
         self._rec_on.count.zero_()
-        self._step(force_launches=list(self._rec_launches.values()))
+        self._step(force_launches=self._rec_launches)
         self.check()
         k = min(int(self._rec_on.count.numpy()[0]), self._rec_on.kind.shape[0])
         r = self._rec_on
@@ -541,6 +577,20 @@ class Simulation:
         for launches in (self._launches, getattr(self, "_rec_launches", {})):
             if "pforces" in launches:
                 launches["pforces"].set_param_by_name("two_pass", self._pair_two_pass)
+        self._graph = None
+
+    def set_pair_once(self, on: bool):
+        """Each particle pair evaluated once, by its lower-id particle, or by both partners
+        (SimulationConfig.pair_once; the same physics, sums in another order). Rebuilds the
+        pair-mirror slots from the current lists and re-captures."""
+        if on and "pmirror" not in self._launches:
+            raise ConfigError([f"pair_once needs max_neighbors <= 64 (it is {self.config.max_neighbors})"])
+        self._pair_once = bool(on)
+        for launches in (self._launches, getattr(self, "_rec_launches", {})):
+            if "pforces" in launches:
+                launches["pforces"].set_param_by_name("once", int(self._pair_once))
+        if self._pair_once:
+            self._launch("pair_mirror")
         self._graph = None
 
     def set_dt(self, dt: float):
@@ -617,7 +667,8 @@ class Simulation:
         }
         cnt, idx, spr = c.nbr_count.numpy(), c.nbr_index.numpy(), c.pair_spring.numpy()
         slot = np.arange(idx.shape[0])[:, None]
-        live = (slot < cnt[None, :]) & np.any(spr != 0, axis=2)
+        # each pair once, from its lower-id particle (with pair_once the other side's copy is stale)
+        live = (slot < cnt[None, :]) & np.any(spr != 0, axis=2) & (pid[np.where(slot < cnt[None, :], idx, 0)] > pid[None, :])
         s_i, i_i = np.nonzero(live)
         out["pair_ids"] = np.stack([pid[i_i], pid[idx[s_i, i_i]]], axis=1).astype(np.int64)
         out["pair_spring"] = spr[s_i, i_i]
@@ -635,7 +686,9 @@ class Simulation:
         """Every device array whose value carries into the next step, by name."""
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
-        arrays.update({f"contacts.{k}": v for k, v in vars(c).items() if isinstance(v, wp.array) and not k.startswith(("stash", "scratch"))})
+        derived = ("pair_side", "pair_mirror", "pair_touch", "pair_out")  # from the list, or rewritten each step
+        arrays.update({f"contacts.{k}": v for k, v in vars(c).items()
+                       if isinstance(v, wp.array) and not k.startswith(("stash", "scratch")) and k not in derived})
         for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity",
                   "gravity"):
             arrays[f"model.{k}"] = getattr(m, k)
@@ -665,6 +718,8 @@ class Simulation:
             # near_flag holds the near slot + 1 (since 2026-12-12; before, 1): rebuild it
             self.contacts.near_flag.zero_()
             self._launch("mark_near")
+        if self._pair_once:
+            self._launch("pair_mirror")
         self.check()
 
     def load_state(self, d: dict):
