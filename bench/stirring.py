@@ -54,7 +54,7 @@ def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
         # long enough for the lower lattice to land before the stirrer is placed (fall ~0.3 s at 1M beads)
         "settle": {"max_time": 0.3},
         "output": {"timeseries_every": 1000, "snapshot_every_turns": 0.0, "checkpoint_every_seconds": 1e6, "progress_every_seconds": 20.0},
-        "engine": {"check_every": 1000},
+        "engine": {"check_every": 1000, "pair_once": True},  # its buffers; rows switch it (--pair-once)
     }
 
 

@@ -613,7 +613,8 @@ def test_pair_once_equals_both_sides(device):
     # here, eps_32 = 6e-8), so forces and torques agree to 1e-6 of the largest.
     from util import beads_on_turntable
 
-    sim = beads_on_turntable(device)
+    sim = beads_on_turntable(device, pair_once=True)  # its buffers; both sides first
+    sim.set_pair_once(False)
     sim.run(1500)
     assert sim.diagnostics()["contacts_particle"] > 100
     saved = sim.exact_state()
@@ -630,3 +631,13 @@ def test_pair_once_equals_both_sides(device):
         scale = np.abs(ref[k]).max()
         np.testing.assert_allclose(once[k], ref[k], rtol=0, atol=1e-6 * scale)
     # that the history survives rebuilds with pair_once: tests/test_packing.py
+
+
+def test_pair_once_needs_its_buffers(device):
+    from util import beads_on_turntable
+
+    sim = beads_on_turntable(device)
+    with pytest.raises(wd.ConfigError, match="SimulationConfig\\(pair_once=True\\)"):
+        sim.set_pair_once(True)
+    with pytest.raises(wd.ConfigError, match="max_neighbors = 65: pair_once allows at most 64"):
+        beads_on_turntable(device, pair_once=True, max_neighbors=65)

@@ -323,3 +323,9 @@ def test_plots_are_written_and_not_blank(tiny_run, tmp_path):
         assert r.returncode == 0, r.stderr[-1500:]
         img = mpimg.imread(png)
         assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # drawn, not a blank canvas
+    # a key the schema gained after the checkpoint was written blocks only when set away from its default
+    newer = json.loads(old)
+    newer["engine"]["pair_once"] = False
+    assert scenario_changes(old, json.dumps(newer)) == ([], [])
+    newer["engine"]["pair_once"] = True
+    assert scenario_changes(old, json.dumps(newer))[0] == ["engine.pair_once"]

@@ -38,7 +38,7 @@ from .errors import ConfigError, SimulationError
 from .mesh import capped_cylinder, load_mesh, segment_distance
 from .model import ModelBuilder
 from .results import bin_width, binned, windows
-from .scenario import Scenario
+from .scenario import SCHEMA, Key, Scenario
 from .simulation import Simulation, SimulationConfig, subset_state
 
 STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "stiffen", "settle_wall", "rotate", "done"]
@@ -60,6 +60,12 @@ RESUME_MAY_CHANGE = (("engine", "max_overlap_fraction"), ("engine", "check_every
 def scenario_changes(old_text: str, new_text: str) -> tuple[list[str], list[str]]:
     """(keys that differ and forbid a resume, allowed changes as 'key: old -> new')."""
     old, new = json.loads(old_text), json.loads(new_text)
+    # a key added to the schema since the checkpoint was written, at its default, is no change
+    for sec, keys in SCHEMA.items():
+        if isinstance(keys, dict) and isinstance(old.get(sec), dict) and isinstance(new.get(sec), dict):
+            for key, spec in keys.items():
+                if key not in old[sec] and isinstance(spec, Key) and new[sec].get(key) == spec.default:
+                    old[sec][key] = spec.default
     allowed = []
     for sec, key in RESUME_MAY_CHANGE:
         a, b = old.get(sec, {}).pop(key, None), new.get(sec, {}).pop(key, None)
@@ -167,7 +173,7 @@ class Runner:
         eng = self.r["engine"]
         cfg = SimulationConfig(skin=eng["skin"] or 0.2 * self.d, max_neighbors=eng["max_neighbors"], max_mesh_candidates=eng["max_mesh_candidates"],
                                max_mesh_contacts=eng["max_mesh_contacts"], max_overlap_fraction=eng["max_overlap_fraction"],
-                               domain=domain, check_every=self.block)
+                               domain=domain, check_every=self.block, pair_once=eng["pair_once"])
         self.with_mesh = with_mesh
         self.domain = domain
         self._scale_materials(self._stage_softness())

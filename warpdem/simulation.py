@@ -72,8 +72,9 @@ class SimulationConfig:
     pair_once: evaluate each particle pair once, by its lower-id particle, which stores the
         force for the partner to subtract (a second, short kernel), instead of once by each
         partner: half the contact laws, the same physics (forces equal to float32 rounding:
-        the sums run in another order), 32 B more per bead and neighbour slot. Needs
-        max_neighbors <= 64. Default (None): off.
+        the sums run in another order), 36 B more per bead and neighbour slot. Needs
+        max_neighbors <= 64. Default (None): off; when on, `Simulation.set_pair_once` can
+        switch it off and on again.
     """
 
     skin: float | None = None
@@ -157,10 +158,11 @@ class Contacts:
         self.nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
-        # pair_once (allocated when it may be used): slots whose partner evaluates the pair and
-        # that partner's slot of ours (rebuilt with the list), the pairs evaluated this step
-        # (bit per slot) and their records (force on the lower-id particle [N], n x ft [N], overlap [m])
-        self.pair_once_capable = M <= 64
+        # pair_once (allocated only with SimulationConfig.pair_once, which may then be switched
+        # off and on: 36 B per bead and slot): slots whose partner evaluates the pair and that
+        # partner's slot of ours (rebuilt with the list), the pairs evaluated this step (bit per
+        # slot) and their records (force on the lower-id particle [N], n x ft [N], overlap [m])
+        self.pair_once_capable = bool(cfg.pair_once) and M <= 64
         Mo = M if self.pair_once_capable else 1
         no = n if self.pair_once_capable else 1
         self.pair_side = wp.zeros(no, dtype=wp.int64, device=dev)
@@ -584,7 +586,8 @@ class Simulation:
         (SimulationConfig.pair_once; the same physics, sums in another order). Rebuilds the
         pair-mirror slots from the current lists and re-captures."""
         if on and "pmirror" not in self._launches:
-            raise ConfigError([f"pair_once needs max_neighbors <= 64 (it is {self.config.max_neighbors})"])
+            raise ConfigError(["pair_once: the simulation was built without its buffers: construct it with SimulationConfig(pair_once=True)"
+                               f" (and max_neighbors <= 64, now {self.config.max_neighbors})"])
         self._pair_once = bool(on)
         for launches in (self._launches, getattr(self, "_rec_launches", {})):
             if "pforces" in launches:
