@@ -31,7 +31,7 @@ for part in "$@"; do
     bench)
       timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
-        --mesh-stream ${BENCH_MESH_STREAM:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
+        --mesh-stream ${BENCH_MESH_STREAM:-both} --pair-passes ${BENCH_PAIR_PASSES:-both} --pair-once ${BENCH_PAIR_ONCE:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
     oldbench)
       # the same benchmark from another tree (OLD_TREE, default .devwarp/old: an earlier commit's git archive, or a
       # variant of this one), same card and packing
