@@ -488,8 +488,9 @@ def build_pair_mirror(
     pair_mirror: wp.array2d(dtype=wp.int32),
 ):
     """For pair_once, after a rebuild: bit s of pair_side[i] is set when the neighbour in
-    slot s has the lower persistent id (it evaluates the pair), and pair_mirror[s, i] is then
-    the slot of i in that neighbour's list (-1 if missing: only after a list overflow)."""
+    slot s has the lower persistent id (it evaluates the pair); for the other slots, the ones
+    i evaluates, pair_mirror[s, i] is the slot of i in that neighbour's list, where i leaves
+    the pair's record (-1 if missing: only after a list overflow, which stops the run)."""
     i = wp.tid()
     pid_i = particle_id[i]
     side = wp.int64(0)
@@ -497,6 +498,7 @@ def build_pair_mirror(
         j = nbr_index[s, i]
         if particle_id[j] < pid_i:
             side = side | (wp.int64(1) << wp.int64(s))
+        else:
             m = int(-1)
             for q in range(nbr_count[j]):
                 if nbr_index[q, j] == i:
@@ -688,6 +690,8 @@ def pair_contact(
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
     once: int,
+    pair_mirror: wp.array2d(dtype=wp.int32),
+    pair_recv: wp.array(dtype=wp.int64),
     pair_out: wp.array2d(dtype=vec8f),
     fsum: wp.vec3,
     tsum: wp.vec3,
@@ -697,7 +701,9 @@ def pair_contact(
     persistent id), so both partners compute bitwise the same force and spring; the partners'
     data is read here rather than passed in (fewer live registers; the reads hit the cache).
     once != 0 (pair_once; then i is a): the force on a is added as one vector and stored with
-    n x ft and the overlap in pair_out[s, i], for b to subtract (`add_mirrored_pair_forces`)."""
+    n x ft and the overlap in b's own slot of a (pair_out[pair_mirror[s, i], b]), whose bit it
+    sets in pair_recv[b] (an atomic OR: the same bits in any order), for b to subtract
+    (`add_mirrored_pair_forces`)."""
     j = nbr_index[s, i]
     a = i
     b = j
@@ -731,7 +737,10 @@ def pair_contact(
     nxft = wp.cross(n, ft)
     if once != 0:
         force = n * fn + ft
-        pair_out[s, i] = vec8f(force[0], force[1], force[2], nxft[0], nxft[1], nxft[2], delta, 0.0)
+        mb = pair_mirror[s, i]
+        if mb >= 0:
+            pair_out[mb, b] = vec8f(force[0], force[1], force[2], nxft[0], nxft[1], nxft[2], delta, 0.0)
+            wp.atomic_or(pair_recv, b, wp.int64(1) << wp.int64(mb))
         if rec.enabled != 0:
             record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], force, d, flags)
         return fsum + force, tsum - ca * nxft
@@ -774,7 +783,8 @@ def particle_forces(
     pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
     # out
-    pair_touch: wp.array(dtype=wp.int64),
+    pair_mirror: wp.array2d(dtype=wp.int32),
+    pair_recv: wp.array(dtype=wp.int64),
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
@@ -797,8 +807,8 @@ def particle_forces(
     the launch, so the branch costs nothing.
 
     once = 1 (SimulationConfig.pair_once): each pair is evaluated by its lower-id particle
-    only (the slots not flagged in pair_side), which adds its force and stores it for the
-    partner (pair_touch, pair_out); `add_mirrored_pair_forces` then subtracts it from
+    only (the slots not flagged in pair_side), which adds its force and leaves it in the
+    partner's slot (pair_recv, pair_out); `add_mirrored_pair_forces` then subtracts it from
     the partner: half the contact laws, still no atomics, an exact action-reaction."""
     i = wp.tid()
     h = float(dt[0])
@@ -821,12 +831,11 @@ def particle_forces(
                     touch = touch | bit
                 else:
                     pair_spring[s, i] = wp.vec3(0.0)
-        pair_touch[i] = touch
         for _t in range(wp.bit_count(touch)):
             s = wp.bit_count(touch ^ (touch - wp.int64(1))) - 1
             touch = touch & (touch - wp.int64(1))
             fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                      x, v, w, nbr_index, pair_spring, flags, rec, 1, pair_out, fsum, tsum)
+                                      x, v, w, nbr_index, pair_spring, flags, rec, 1, pair_mirror, pair_recv, pair_out, fsum, tsum)
     elif two_pass == 0:
         for s in range(count):
             j = nbr_index[s, i]
@@ -834,7 +843,7 @@ def particle_forces(
             rs = wp.float64(ri) + wp.float64(radius[j])
             if wp.dot(dq, dq) < rs * rs:
                 fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_out, fsum, tsum)
+                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
             else:
                 pair_spring[s, i] = wp.vec3(0.0)
     else:
@@ -853,7 +862,7 @@ def particle_forces(
                 q = wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1
                 mask = mask & (mask - wp.uint32(1))
                 fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_out, fsum, tsum)
+                                       x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
 
     nm = pairs.n_materials
     vi = v[i]
@@ -887,38 +896,51 @@ def particle_forces(
 
 
 @wp.kernel
-def add_mirrored_pair_forces(
-    radius: wp.array(dtype=float),
+def copy_springs_to_partners(
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
     pair_side: wp.array(dtype=wp.int64),
     pair_mirror: wp.array2d(dtype=wp.int32),
-    pair_touch: wp.array(dtype=wp.int64),
+    pair_spring: wp.array2d(dtype=wp.vec3),
+):
+    """Leaving pair_once: the springs only the lower-id side kept up to date, copied into the
+    partners' slots, so that both-sides evaluation finds equal springs on both sides."""
+    i = wp.tid()
+    side = pair_side[i]
+    for s in range(nbr_count[i]):
+        if (side & (wp.int64(1) << wp.int64(s))) == wp.int64(0):
+            m = pair_mirror[s, i]
+            if m >= 0:
+                pair_spring[m, nbr_index[s, i]] = pair_spring[s, i]
+
+
+@wp.kernel
+def add_mirrored_pair_forces(
+    radius: wp.array(dtype=float),
+    pair_recv: wp.array(dtype=wp.int64),
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
 ):
-    """pair_once, after particle_forces: each particle subtracts the forces its lower-id
-    partners computed for their touching pairs (slot order: a deterministic sum) and adds the
-    torque -(r - overlap/2) n x ft about its own centre."""
+    """pair_once, after particle_forces: each particle subtracts the records its lower-id
+    partners left in its own slots this step (slot order: a deterministic sum), with the
+    torque -(r - overlap/2) n x ft about its own centre, and clears its bits for the next step."""
     i = wp.tid()
-    side = pair_side[i]
-    if side == wp.int64(0):
+    recv = pair_recv[i]
+    if recv == wp.int64(0):
         return
     ri = radius[i]
     fsum = f[i]
     tsum = torque[i]
-    for s in range(nbr_count[i]):
-        if (side & (wp.int64(1) << wp.int64(s))) != wp.int64(0):
-            j = nbr_index[s, i]
-            m = pair_mirror[s, i]
-            if m >= 0:
-                if (pair_touch[j] & (wp.int64(1) << wp.int64(m))) != wp.int64(0):
-                    o = pair_out[m, j]
-                    fsum = fsum - wp.vec3(o[0], o[1], o[2])
-                    tsum = tsum - (ri - 0.5 * o[6]) * wp.vec3(o[3], o[4], o[5])
+    for _t in range(wp.bit_count(recv)):
+        s = wp.bit_count(recv ^ (recv - wp.int64(1))) - 1
+        recv = recv & (recv - wp.int64(1))
+        o = pair_out[s, i]
+        fsum = fsum - wp.vec3(o[0], o[1], o[2])
+        tsum = tsum - (ri - 0.5 * o[6]) * wp.vec3(o[3], o[4], o[5])
     f[i] = fsum
     torque[i] = tsum
+    pair_recv[i] = wp.int64(0)
 
 
 @wp.func

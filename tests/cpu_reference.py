@@ -25,6 +25,7 @@ COARSE_WIDTH = 4e-3  # [m]
 
 def load(device, state, **cfg):
     """The box column on `device`, restored to `state` (get_state form)."""
+    cfg.setdefault("pair_once", False)  # both sides on both devices: the parity compares one algorithm
     sim, _, _ = box_column(device, config=wd.SimulationConfig(damping=20.0, check_every=100, **cfg))
     sim.load_state(state)
     return sim
@@ -36,7 +37,7 @@ def compute() -> dict:
     positions_after, rec/<name>, x_rec, radius, field/<name>."""
     from warpdem.coarse import Grid, coarse_grain
 
-    sim, _, _ = box_column("cpu", config=wd.SimulationConfig(damping=20.0, check_every=500))
+    sim, _, _ = box_column("cpu", config=wd.SimulationConfig(damping=20.0, check_every=500, pair_once=False))
     sim.run(int(0.4 / sim._dt_host))
     state = sim.get_state()
     out = {f"state/{k}": np.asarray(v) for k, v in state.items()}

@@ -630,13 +630,27 @@ def test_pair_once_equals_both_sides(device):
     for k in ("particle_f", "particle_t"):
         scale = np.abs(ref[k]).max()
         np.testing.assert_allclose(once[k], ref[k], rtol=0, atol=1e-6 * scale)
+    # and back: after 1,500 steps with pair_once (the partners' copies of the springs stale),
+    # switching it off copies the springs over, and the next step is again the same to float32
+    # rounding (without the copy the forces differ by ~0.3 % of the largest: measured)
+    sim.run(1500)
+    saved = sim.exact_state()
+    sim.run(1)
+    ref = sim.get_state()
+    sim.restore_exact_state(saved)
+    sim.set_pair_once(False)
+    sim.run(1)
+    both = sim.get_state()
+    np.testing.assert_array_equal(both["pair_spring"], ref["pair_spring"])
+    for k in ("particle_f", "particle_t"):
+        np.testing.assert_allclose(both[k], ref[k], rtol=0, atol=1e-6 * np.abs(ref[k]).max())
     # that the history survives rebuilds with pair_once: tests/test_packing.py
 
 
 def test_pair_once_needs_its_buffers(device):
     from util import beads_on_turntable
 
-    sim = beads_on_turntable(device)
+    sim = beads_on_turntable(device, pair_once=False)
     with pytest.raises(wd.ConfigError, match="SimulationConfig\\(pair_once=True\\)"):
         sim.set_pair_once(True)
     with pytest.raises(wd.ConfigError, match="max_neighbors = 65: pair_once allows at most 64"):

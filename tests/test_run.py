@@ -325,7 +325,7 @@ def test_plots_are_written_and_not_blank(tiny_run, tmp_path):
         assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # drawn, not a blank canvas
     # a key the schema gained after the checkpoint was written blocks only when set away from its default
     newer = json.loads(old)
-    newer["engine"]["pair_once"] = False
+    newer["engine"]["pair_once"] = None
     assert scenario_changes(old, json.dumps(newer)) == ([], [])
     newer["engine"]["pair_once"] = True
     assert scenario_changes(old, json.dumps(newer))[0] == ["engine.pair_once"]

@@ -73,8 +73,9 @@ class SimulationConfig:
         force for the partner to subtract (a second, short kernel), instead of once by each
         partner: half the contact laws, the same physics (forces equal to float32 rounding:
         the sums run in another order), 36 B more per bead and neighbour slot. Needs
-        max_neighbors <= 64. Default (None): off; when on, `Simulation.set_pair_once` can
-        switch it off and on again.
+        max_neighbors <= 64. Default (None): on on the CPU (one core: the pair work -12 to
+        -15 %), off on CUDA until timed there; when on, `Simulation.set_pair_once` can switch it
+        off and on again.
     """
 
     skin: float | None = None
@@ -148,7 +149,7 @@ class Contacts:
     of particle i against mesh features (flat face, sharp edge or corner), keyed by feature
     id; wall_spring[w, i] against analytic wall w."""
 
-    def __init__(self, model: Model, cfg: SimulationConfig):
+    def __init__(self, model: Model, cfg: SimulationConfig, pair_once: bool = False):
         dev = model.device
         n = model.particle_count
         M = cfg.max_neighbors
@@ -159,15 +160,16 @@ class Contacts:
         self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
         # pair_once (allocated only with SimulationConfig.pair_once, which may then be switched
-        # off and on: 36 B per bead and slot): slots whose partner evaluates the pair and that
-        # partner's slot of ours (rebuilt with the list), the pairs evaluated this step (bit per
-        # slot) and their records (force on the lower-id particle [N], n x ft [N], overlap [m])
-        self.pair_once_capable = bool(cfg.pair_once) and M <= 64
+        # off and on: 36 B per bead and slot): slots whose partner evaluates the pair, and for
+        # the others the partner's slot of ours (rebuilt with the list); the records partners
+        # left in our slots this step (bit per slot) and the records (force on the lower-id
+        # particle [N], n x ft [N], overlap [m])
+        self.pair_once_capable = bool(pair_once) and M <= 64
         Mo = M if self.pair_once_capable else 1
         no = n if self.pair_once_capable else 1
         self.pair_side = wp.zeros(no, dtype=wp.int64, device=dev)
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
-        self.pair_touch = wp.zeros(no, dtype=wp.int64, device=dev)
+        self.pair_recv = wp.zeros(no, dtype=wp.int64, device=dev)
         self.pair_out = wp.zeros((Mo, no), dtype=dem.vec8f, device=dev)
         self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
@@ -213,7 +215,9 @@ class Simulation:
         n = model.particle_count
         self.skin = float(cfg.skin if cfg.skin is not None else 0.2 * d_max)
         self.state = State(model)
-        self.contacts = Contacts(model, cfg)
+        # pair_once by default on the CPU, where it is measured faster (bench/RESULTS.md)
+        once = cfg.pair_once if cfg.pair_once is not None else (dev.is_cpu and cfg.max_neighbors <= 64)
+        self.contacts = Contacts(model, cfg, pair_once=once)
         self.dt = wp.array([float(dt)], dtype=wp.float64, device=dev)
         self._dt_host = float(dt)
         self.flags = wp.zeros(dem.NUM_FLAGS, dtype=wp.int32, device=dev)
@@ -243,7 +247,7 @@ class Simulation:
         self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
         self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
         self._pair_once = False
-        self.set_pair_once(bool(cfg.pair_once))
+        self.set_pair_once(once)
         # t = 0: mesh pose, first list, and forces without advancing the springs
         self._launch("vertices")
         self._rebuild()
@@ -340,12 +344,12 @@ class Simulation:
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
                                                 0, 0, self.dt,  # two_pass, once: set_pair_two_pass, set_pair_once
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
-                                                c.pair_spring, c.wall_spring, c.pair_touch, c.pair_out,
+                                                c.pair_spring, c.wall_spring, c.pair_mirror, c.pair_recv, c.pair_out,
                                                 st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
         if c.pair_once_capable:
-            rec("pmirror", dem.add_mirrored_pair_forces, n, [m.particle_radius, c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror,
-                                                             c.pair_touch, c.pair_out, st.particle_f, st.particle_t])
+            rec("pmirror", dem.add_mirrored_pair_forces, n, [m.particle_radius, c.pair_recv, c.pair_out, st.particle_f, st.particle_t])
             rec("pair_mirror", dem.build_pair_mirror, n, [m.particle_id, c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror])
+            rec("sync_springs", dem.copy_springs_to_partners, n, [c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror, c.pair_spring])
         if m.mesh_count:
             rec("mforces", dem.mesh_forces, c.near_capacity, [
                 m.particle_radius, m.particle_inv_mass, m.particle_material, m.pairs, m.tri_indices, m.tri_edges, m.tri_group, m.tri_mesh,
@@ -584,7 +588,10 @@ class Simulation:
     def set_pair_once(self, on: bool):
         """Each particle pair evaluated once, by its lower-id particle, or by both partners
         (SimulationConfig.pair_once; the same physics, sums in another order). Rebuilds the
-        pair-mirror slots from the current lists and re-captures."""
+        pair-mirror slots from the current lists (switching off: first copies the springs to the
+        partners' slots) and re-captures."""
+        if self._pair_once and not on:
+            self._launch("sync_springs")  # the partners' copies of the springs, stale while on
         if on and "pmirror" not in self._launches:
             raise ConfigError(["pair_once: the simulation was built without its buffers: construct it with SimulationConfig(pair_once=True)"
                                f" (and max_neighbors <= 64, now {self.config.max_neighbors})"])
@@ -594,6 +601,7 @@ class Simulation:
                 launches["pforces"].set_param_by_name("once", int(self._pair_once))
         if self._pair_once:
             self._launch("pair_mirror")
+            self.contacts.pair_recv.zero_()
         self._graph = None
 
     def set_dt(self, dt: float):
@@ -689,7 +697,7 @@ class Simulation:
         """Every device array whose value carries into the next step, by name."""
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
-        derived = ("pair_side", "pair_mirror", "pair_touch", "pair_out")  # from the list, or rewritten each step
+        derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out")  # from the list, or rewritten each step
         arrays.update({f"contacts.{k}": v for k, v in vars(c).items()
                        if isinstance(v, wp.array) and not k.startswith(("stash", "scratch")) and k not in derived})
         for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity",
@@ -721,8 +729,11 @@ class Simulation:
             # near_flag holds the near slot + 1 (since 2026-12-12; before, 1): rebuild it
             self.contacts.near_flag.zero_()
             self._launch("mark_near")
-        if self._pair_once:
+        if self.contacts.pair_once_capable:
             self._launch("pair_mirror")
+            self.contacts.pair_recv.zero_()
+            if not self._pair_once:  # a state written with pair_once: its partners' springs are stale (a no-op otherwise)
+                self._launch("sync_springs")
         self.check()
 
     def load_state(self, d: dict):
