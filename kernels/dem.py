@@ -484,7 +484,7 @@ def build_pair_mirror(
     particle_id: wp.array(dtype=wp.int32),
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
-    pair_side: wp.array(dtype=wp.int64),
+    pair_side: wp.array(dtype=wp.uint64),
     pair_mirror: wp.array2d(dtype=wp.int32),
 ):
     """For pair_once, after a rebuild: bit s of pair_side[i] is set when the neighbour in
@@ -493,11 +493,11 @@ def build_pair_mirror(
     the pair's record (-1 if missing: only after a list overflow, which stops the run)."""
     i = wp.tid()
     pid_i = particle_id[i]
-    side = wp.int64(0)
+    side = wp.uint64(0)
     for s in range(nbr_count[i]):
         j = nbr_index[s, i]
         if particle_id[j] < pid_i:
-            side = side | (wp.int64(1) << wp.int64(s))
+            side = side | (wp.uint64(1) << wp.uint64(s))
         else:
             m = int(-1)
             for q in range(nbr_count[j]):
@@ -691,7 +691,7 @@ def pair_contact(
     rec: ContactRecord,
     once: int,
     pair_mirror: wp.array2d(dtype=wp.int32),
-    pair_recv: wp.array(dtype=wp.int64),
+    pair_recv: wp.array(dtype=wp.uint64),
     pair_out: wp.array2d(dtype=vec8f),
     fsum: wp.vec3,
     tsum: wp.vec3,
@@ -740,7 +740,7 @@ def pair_contact(
         mb = pair_mirror[s, i]
         if mb >= 0:
             pair_out[mb, b] = vec8f(force[0], force[1], force[2], nxft[0], nxft[1], nxft[2], delta, 0.0)
-            wp.atomic_or(pair_recv, b, wp.int64(1) << wp.int64(mb))
+            wp.atomic_or(pair_recv, b, wp.uint64(1) << wp.uint64(mb))
         if rec.enabled != 0:
             record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], force, d, flags)
         return fsum + force, tsum - ca * nxft
@@ -753,8 +753,8 @@ def pair_contact(
 
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
-# spills 32 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 40 with an int64
-# slot mask). Capped against uncapped on the H100: bench/RESULTS.md, sixth session.
+# spills 48 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
+# pair_once path). Capped against uncapped is not timed yet (.devwarp/variant, RESULTS.md).
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
     # model
@@ -778,13 +778,13 @@ def particle_forces(
     w: wp.array(dtype=wp.vec3),
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
-    pair_side: wp.array(dtype=wp.int64),
+    pair_side: wp.array(dtype=wp.uint64),
     # state in/out
     pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
     # out
     pair_mirror: wp.array2d(dtype=wp.int32),
-    pair_recv: wp.array(dtype=wp.int64),
+    pair_recv: wp.array(dtype=wp.uint64),
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
@@ -809,7 +809,7 @@ def particle_forces(
     once = 1 (SimulationConfig.pair_once): each pair is evaluated by its lower-id particle
     only (the slots not flagged in pair_side), which adds its force and leaves it in the
     partner's slot (pair_recv, pair_out); `add_mirrored_pair_forces` then subtracts it from
-    the partner: half the contact laws, still no atomics, an exact action-reaction."""
+    the partner: half the contact laws, no float atomics, an exact action-reaction."""
     i = wp.tid()
     h = float(dt[0])
     pid_i = particle_id[i]
@@ -820,10 +820,10 @@ def particle_forces(
     count = nbr_count[i]
     if once != 0:
         side = pair_side[i]
-        touch = wp.int64(0)
+        touch = wp.uint64(0)
         for s in range(count):
-            bit = wp.int64(1) << wp.int64(s)
-            if (side & bit) == wp.int64(0):
+            bit = wp.uint64(1) << wp.uint64(s)
+            if (side & bit) == wp.uint64(0):
                 j = nbr_index[s, i]
                 dq = xi - x[j]
                 rs = wp.float64(ri) + wp.float64(radius[j])
@@ -832,8 +832,8 @@ def particle_forces(
                 else:
                     pair_spring[s, i] = wp.vec3(0.0)
         for _t in range(wp.bit_count(touch)):
-            s = wp.bit_count(touch ^ (touch - wp.int64(1))) - 1
-            touch = touch & (touch - wp.int64(1))
+            s = wp.bit_count(touch ^ (touch - wp.uint64(1))) - 1
+            touch = touch & (touch - wp.uint64(1))
             fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                       x, v, w, nbr_index, pair_spring, flags, rec, 1, pair_mirror, pair_recv, pair_out, fsum, tsum)
     elif two_pass == 0:
@@ -899,7 +899,7 @@ def particle_forces(
 def copy_springs_to_partners(
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
-    pair_side: wp.array(dtype=wp.int64),
+    pair_side: wp.array(dtype=wp.uint64),
     pair_mirror: wp.array2d(dtype=wp.int32),
     pair_spring: wp.array2d(dtype=wp.vec3),
 ):
@@ -908,7 +908,7 @@ def copy_springs_to_partners(
     i = wp.tid()
     side = pair_side[i]
     for s in range(nbr_count[i]):
-        if (side & (wp.int64(1) << wp.int64(s))) == wp.int64(0):
+        if (side & (wp.uint64(1) << wp.uint64(s))) == wp.uint64(0):
             m = pair_mirror[s, i]
             if m >= 0:
                 pair_spring[m, nbr_index[s, i]] = pair_spring[s, i]
@@ -917,7 +917,7 @@ def copy_springs_to_partners(
 @wp.kernel
 def add_mirrored_pair_forces(
     radius: wp.array(dtype=float),
-    pair_recv: wp.array(dtype=wp.int64),
+    pair_recv: wp.array(dtype=wp.uint64),
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
@@ -927,20 +927,20 @@ def add_mirrored_pair_forces(
     torque -(r - overlap/2) n x ft about its own centre, and clears its bits for the next step."""
     i = wp.tid()
     recv = pair_recv[i]
-    if recv == wp.int64(0):
+    if recv == wp.uint64(0):
         return
     ri = radius[i]
     fsum = f[i]
     tsum = torque[i]
     for _t in range(wp.bit_count(recv)):
-        s = wp.bit_count(recv ^ (recv - wp.int64(1))) - 1
-        recv = recv & (recv - wp.int64(1))
+        s = wp.bit_count(recv ^ (recv - wp.uint64(1))) - 1
+        recv = recv & (recv - wp.uint64(1))
         o = pair_out[s, i]
         fsum = fsum - wp.vec3(o[0], o[1], o[2])
         tsum = tsum - (ri - 0.5 * o[6]) * wp.vec3(o[3], o[4], o[5])
     f[i] = fsum
     torque[i] = tsum
-    pair_recv[i] = wp.int64(0)
+    pair_recv[i] = wp.uint64(0)
 
 
 @wp.func

@@ -167,9 +167,9 @@ class Contacts:
         self.pair_once_capable = bool(pair_once) and M <= 64
         Mo = M if self.pair_once_capable else 1
         no = n if self.pair_once_capable else 1
-        self.pair_side = wp.zeros(no, dtype=wp.int64, device=dev)
+        self.pair_side = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
-        self.pair_recv = wp.zeros(no, dtype=wp.int64, device=dev)
+        self.pair_recv = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_out = wp.zeros((Mo, no), dtype=dem.vec8f, device=dev)
         self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
