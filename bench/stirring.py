@@ -38,7 +38,7 @@ from warpdem.scenario import Scenario  # noqa: E402
 PAPER = dict(d=1.5e-3, diameter=0.075, height=0.195, length=0.030, stirrer_d=0.005, depth=0.117, phi=0.63)
 
 
-def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
+def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1, pair_once: bool | None = None) -> dict:
     """The paper's geometry scaled so that the fill holds about n beads."""
     p = PAPER
     v_bead = math.pi * p["d"] ** 3 / 6
@@ -54,13 +54,14 @@ def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
         # long enough for the lower lattice to land before the stirrer is placed (fall ~0.3 s at 1M beads)
         "settle": {"max_time": 0.3},
         "output": {"timeseries_every": 1000, "snapshot_every_turns": 0.0, "checkpoint_every_seconds": 1e6, "progress_every_seconds": 20.0},
-        "engine": {"check_every": 1000, "pair_once": True},  # its buffers; rows switch it (--pair-once)
+        # pair_once True: its buffers exist (the fill runs with it too), the timed rows switch it
+        "engine": {"check_every": 1000, "pair_once": pair_once},
     }
 
 
-def settled_runner(n, E, E_fill, device, cache, workdir):
+def settled_runner(n, E, E_fill, device, cache, workdir, pair_once=None):
     """A Runner whose sim holds the settled, stiffened packing (from the cache when there)."""
-    data = paper_scenario(n, E, E_fill)
+    data = paper_scenario(n, E, E_fill, pair_once=pair_once)
     path = os.path.join(workdir, f"bench_{n}.yaml")
     with open(path, "w") as fh:
         json.dump(data, fh)  # JSON is YAML
@@ -241,7 +242,7 @@ def main():
     rows = []
     skins = [float(k) for k in args.skins.split(",")]
     for n in sizes:
-        run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
+        run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir, pair_once=True if args.pair_once != "off" else None)
         # the settled state, before any stirring, for the rows with another skin than the
         # runner's default 0.2 d: the same packing and history in a new simulation
         start = run.sim.get_state() if skins != [0.2] else None

@@ -96,7 +96,8 @@ def test_mesh_stream_equals_serial_forces():
 
 def test_pair_once_graph_equals_eager():
     # pair_once on CUDA: particle_forces then add_mirrored_pair_forces, captured with the mesh
-    # stream, bitwise equal to the same eager steps (no atomics in either kernel), and its
+    # stream, bitwise equal to the same eager steps (no float atomics: the one atomic is an
+    # integer OR, whose result does not depend on the order), and its
     # forces within float32 summation rounding of both-sides evaluation of the same state
     # (tests/test_mesh_contacts.py::test_pair_once_equals_both_sides states the bound).
     from util import beads_on_turntable
