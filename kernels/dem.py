@@ -753,7 +753,7 @@ def pair_contact(
 
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
-# spills 48 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
+# spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
 # pair_once path). Capped against uncapped is not timed yet (.devwarp/variant, RESULTS.md).
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
@@ -819,18 +819,22 @@ def particle_forces(
     tsum = wp.vec3(0.0)
     count = nbr_count[i]
     if once != 0:
-        side = pair_side[i]
+        # the slots this particle evaluates (partner of higher id), visited by their bits: no
+        # per-slot branch for the others
+        mine = ~pair_side[i]
+        if count < 64:
+            mine = mine & ((wp.uint64(1) << wp.uint64(count)) - wp.uint64(1))
         touch = wp.uint64(0)
-        for s in range(count):
-            bit = wp.uint64(1) << wp.uint64(s)
-            if (side & bit) == wp.uint64(0):
-                j = nbr_index[s, i]
-                dq = xi - x[j]
-                rs = wp.float64(ri) + wp.float64(radius[j])
-                if wp.dot(dq, dq) < rs * rs:
-                    touch = touch | bit
-                else:
-                    pair_spring[s, i] = wp.vec3(0.0)
+        for _m in range(wp.bit_count(mine)):
+            s = wp.bit_count(mine ^ (mine - wp.uint64(1))) - 1
+            mine = mine & (mine - wp.uint64(1))
+            j = nbr_index[s, i]
+            dq = xi - x[j]
+            rs = wp.float64(ri) + wp.float64(radius[j])
+            if wp.dot(dq, dq) < rs * rs:
+                touch = touch | (wp.uint64(1) << wp.uint64(s))
+            else:
+                pair_spring[s, i] = wp.vec3(0.0)
         for _t in range(wp.bit_count(touch)):
             s = wp.bit_count(touch ^ (touch - wp.uint64(1))) - 1
             touch = touch & (touch - wp.uint64(1))
