@@ -277,6 +277,12 @@ def test_scenario_changes_a_resume_may_make():
     new["engine"]["skin"] = 0.3
     blocking, _ = scenario_changes(old, json.dumps(new))
     assert blocking == ["beads.E", "engine.skin"]
+    # a key the schema gained after the checkpoint was written blocks only when set away from its default
+    newer = json.loads(old)
+    newer["engine"]["pair_once"] = None
+    assert scenario_changes(old, json.dumps(newer)) == ([], [])
+    newer["engine"]["pair_once"] = True
+    assert scenario_changes(old, json.dumps(newer))[0] == ["engine.pair_once"]
 
 
 def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp_path):
@@ -323,9 +329,3 @@ def test_plots_are_written_and_not_blank(tiny_run, tmp_path):
         assert r.returncode == 0, r.stderr[-1500:]
         img = mpimg.imread(png)
         assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # drawn, not a blank canvas
-    # a key the schema gained after the checkpoint was written blocks only when set away from its default
-    newer = json.loads(old)
-    newer["engine"]["pair_once"] = None
-    assert scenario_changes(old, json.dumps(newer)) == ([], [])
-    newer["engine"]["pair_once"] = True
-    assert scenario_changes(old, json.dumps(newer))[0] == ["engine.pair_once"]
