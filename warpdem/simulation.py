@@ -73,8 +73,8 @@ class SimulationConfig:
         force for the partner to subtract (a second, short kernel), instead of once by each
         partner: half the contact laws, the same physics (forces equal to float32 rounding:
         the sums run in another order), 36 B more per bead and neighbour slot. Needs
-        max_neighbors <= 64. Default (None): on on the CPU (one core: the pair work -12 to
-        -15 %), off on CUDA until timed there; when on, `Simulation.set_pair_once` can switch it
+        max_neighbors <= 64. Default (None): on on the CPU (one core: the pair work -20 to
+        -24 %), off on CUDA until timed there; when on, `Simulation.set_pair_once` can switch it
         off and on again.
     """
 
