@@ -632,7 +632,8 @@ def test_pair_once_equals_both_sides(device):
         np.testing.assert_allclose(once[k], ref[k], rtol=0, atol=1e-6 * scale)
     # and back: after 1,500 steps with pair_once (the partners' copies of the springs stale),
     # switching it off copies the springs over, and the next step is again the same to float32
-    # rounding (without the copy the forces differ by ~0.3 % of the largest: measured)
+    # rounding (without the copy, on the 10,000-bead bench packing, they differed by 0.35 % of
+    # the largest)
     sim.run(1500)
     saved = sim.exact_state()
     sim.run(1)
