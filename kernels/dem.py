@@ -665,6 +665,36 @@ def wall_contact(
     return force, tq, s
 
 
+@wp.func
+def pair_touches(xi: wp.vec3d, ri: float, j: int, x: wp.array(dtype=wp.vec3d), radius: wp.array(dtype=float)):
+    """Whether particle j overlaps a particle of radius ri [m] at xi [m] (in float64)."""
+    dq = xi - x[j]
+    rs = wp.float64(ri) + wp.float64(radius[j])
+    return wp.dot(dq, dq) < rs * rs
+
+
+@wp.func
+def pop_lowest_bit(mask: wp.uint64):
+    """The index of the lowest set bit of mask, and mask without it."""
+    return wp.bit_count(mask ^ (mask - wp.uint64(1))) - 1, mask & (mask - wp.uint64(1))
+
+
+@wp.func
+def pop_lowest_bit(mask: wp.uint32):
+    """The index of the lowest set bit of mask, and mask without it."""
+    return wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1, mask & (mask - wp.uint32(1))
+
+
+@wp.func
+def own_slots(side: wp.uint64, count: int):
+    """pair_once: the bits of the first `count` slots whose pair this particle evaluates (the
+    partner has the higher id: the bits pair_side leaves clear)."""
+    mine = ~side
+    if count < 64:
+        mine = mine & ((wp.uint64(1) << wp.uint64(count)) - wp.uint64(1))
+    return mine
+
+
 # pair_once: the record a pair's lower-id particle leaves for its partner: the force on
 # itself [N] (0-2), n x ft [N] (3-5), the overlap [m] (6); 32 bytes, one sector to gather
 vec8f = wp.types.vector(length=8, dtype=wp.float32)
@@ -779,11 +809,11 @@ def particle_forces(
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
     pair_side: wp.array(dtype=wp.uint64),
+    pair_mirror: wp.array2d(dtype=wp.int32),
     # state in/out
     pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
     # out
-    pair_mirror: wp.array2d(dtype=wp.int32),
     pair_recv: wp.array(dtype=wp.uint64),
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
@@ -819,33 +849,22 @@ def particle_forces(
     tsum = wp.vec3(0.0)
     count = nbr_count[i]
     if once != 0:
-        # the slots this particle evaluates (partner of higher id), visited by their bits: no
-        # per-slot branch for the others
-        mine = ~pair_side[i]
-        if count < 64:
-            mine = mine & ((wp.uint64(1) << wp.uint64(count)) - wp.uint64(1))
+        # the slots this particle evaluates, visited by their bits: no per-slot branch for the others
+        mine = own_slots(pair_side[i], count)
         touch = wp.uint64(0)
         for _m in range(wp.bit_count(mine)):
-            s = wp.bit_count(mine ^ (mine - wp.uint64(1))) - 1
-            mine = mine & (mine - wp.uint64(1))
-            j = nbr_index[s, i]
-            dq = xi - x[j]
-            rs = wp.float64(ri) + wp.float64(radius[j])
-            if wp.dot(dq, dq) < rs * rs:
+            s, mine = pop_lowest_bit(mine)
+            if pair_touches(xi, ri, nbr_index[s, i], x, radius):
                 touch = touch | (wp.uint64(1) << wp.uint64(s))
             else:
                 pair_spring[s, i] = wp.vec3(0.0)
         for _t in range(wp.bit_count(touch)):
-            s = wp.bit_count(touch ^ (touch - wp.uint64(1))) - 1
-            touch = touch & (touch - wp.uint64(1))
+            s, touch = pop_lowest_bit(touch)
             fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                       x, v, w, nbr_index, pair_spring, flags, rec, 1, pair_mirror, pair_recv, pair_out, fsum, tsum)
     elif two_pass == 0:
         for s in range(count):
-            j = nbr_index[s, i]
-            dq = xi - x[j]
-            rs = wp.float64(ri) + wp.float64(radius[j])
-            if wp.dot(dq, dq) < rs * rs:
+            if pair_touches(xi, ri, nbr_index[s, i], x, radius):
                 fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                        x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
             else:
@@ -854,17 +873,12 @@ def particle_forces(
         for base in range(0, count, 32):
             mask = wp.uint32(0)
             for q in range(wp.min(32, count - base)):
-                j = nbr_index[base + q, i]
-                dq = xi - x[j]
-                rs = wp.float64(ri) + wp.float64(radius[j])
-                if wp.dot(dq, dq) < rs * rs:
+                if pair_touches(xi, ri, nbr_index[base + q, i], x, radius):
                     mask = mask | (wp.uint32(1) << wp.uint32(q))
                 else:
                     pair_spring[base + q, i] = wp.vec3(0.0)
             for _t in range(wp.bit_count(mask)):
-                # lowest set bit: its slot, then clear it
-                q = wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1
-                mask = mask & (mask - wp.uint32(1))
+                q, mask = pop_lowest_bit(mask)
                 fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                        x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
 
@@ -910,12 +924,12 @@ def copy_springs_to_partners(
     """Leaving pair_once: the springs only the lower-id side kept up to date, copied into the
     partners' slots, so that both-sides evaluation finds equal springs on both sides."""
     i = wp.tid()
-    side = pair_side[i]
-    for s in range(nbr_count[i]):
-        if (side & (wp.uint64(1) << wp.uint64(s))) == wp.uint64(0):
-            m = pair_mirror[s, i]
-            if m >= 0:
-                pair_spring[m, nbr_index[s, i]] = pair_spring[s, i]
+    mine = own_slots(pair_side[i], nbr_count[i])
+    for _m in range(wp.bit_count(mine)):
+        s, mine = pop_lowest_bit(mine)
+        m = pair_mirror[s, i]
+        if m >= 0:
+            pair_spring[m, nbr_index[s, i]] = pair_spring[s, i]
 
 
 @wp.kernel
@@ -937,8 +951,7 @@ def add_mirrored_pair_forces(
     fsum = f[i]
     tsum = torque[i]
     for _t in range(wp.bit_count(recv)):
-        s = wp.bit_count(recv ^ (recv - wp.uint64(1))) - 1
-        recv = recv & (recv - wp.uint64(1))
+        s, recv = pop_lowest_bit(recv)
         o = pair_out[s, i]
         fsum = fsum - wp.vec3(o[0], o[1], o[2])
         tsum = tsum - (ri - 0.5 * o[6]) * wp.vec3(o[3], o[4], o[5])

@@ -344,7 +344,7 @@ class Simulation:
                                                 m.wall_point, m.wall_axis, m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction),
                                                 0, 0, self.dt,  # two_pass, once: set_pair_two_pass, set_pair_once
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
-                                                c.pair_spring, c.wall_spring, c.pair_mirror, c.pair_recv, c.pair_out,
+                                                c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv, c.pair_out,
                                                 st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
         if c.pair_once_capable:
             rec("pmirror", dem.add_mirrored_pair_forces, n, [m.particle_radius, c.pair_recv, c.pair_out, st.particle_f, st.particle_t])
@@ -600,9 +600,14 @@ class Simulation:
             if "pforces" in launches:
                 launches["pforces"].set_param_by_name("once", int(self._pair_once))
         if self._pair_once:
-            self._launch("pair_mirror")
-            self.contacts.pair_recv.zero_()
+            self._reset_pair_once()
         self._graph = None
+
+    def _reset_pair_once(self):
+        """pair_once's derived arrays from the current lists: the slots and mirror slots, and no
+        record received (they are not part of the exact state)."""
+        self._launch("pair_mirror")
+        self.contacts.pair_recv.zero_()
 
     def set_dt(self, dt: float):
         """Change the time step [s]; takes effect at the next step (also inside a captured graph)."""
@@ -730,8 +735,7 @@ class Simulation:
             self.contacts.near_flag.zero_()
             self._launch("mark_near")
         if self.contacts.pair_once_capable:
-            self._launch("pair_mirror")
-            self.contacts.pair_recv.zero_()
+            self._reset_pair_once()
             if not self._pair_once:  # a state written with pair_once: its partners' springs are stale (a no-op otherwise)
                 self._launch("sync_springs")
         self.check()
