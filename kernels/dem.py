@@ -784,7 +784,8 @@ def pair_contact(
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
 # spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
-# pair_once path). Capped against uncapped is not timed yet (.devwarp/variant, RESULTS.md).
+# pair_once path). Timed on the H100 (350k beads): capped 217.9 us, uncapped 241.1 us: the
+# occupancy is worth more than the spill (bench/RESULTS.md, seventh session).
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
     # model

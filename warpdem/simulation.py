@@ -74,7 +74,8 @@ class SimulationConfig:
         partner: half the contact laws, the same physics (forces equal to float32 rounding:
         the sums run in another order), 36 B more per bead and neighbour slot. Needs
         max_neighbors <= 64. Default (None): on on the CPU (one core: the pair work -20 to
-        -24 %), off on CUDA until timed there; when on, `Simulation.set_pair_once` can switch it
+        -24 %), off on CUDA, where it is slower (H100, 350k beads: a step 372 us against
+        269 us: a warp waits for its slowest lane, and the records cost scattered writes); when on, `Simulation.set_pair_once` can switch it
         off and on again.
     """
 
@@ -215,7 +216,7 @@ class Simulation:
         n = model.particle_count
         self.skin = float(cfg.skin if cfg.skin is not None else 0.2 * d_max)
         self.state = State(model)
-        # pair_once by default on the CPU, where it is measured faster (bench/RESULTS.md)
+        # pair_once by default on the CPU only: measured faster there and slower on the H100 (bench/RESULTS.md)
         once = cfg.pair_once if cfg.pair_once is not None else (dev.is_cpu and cfg.max_neighbors <= 64)
         self.contacts = Contacts(model, cfg, pair_once=once)
         self.dt = wp.array([float(dt)], dtype=wp.float64, device=dev)
