@@ -122,3 +122,15 @@ def test_pour_friction_is_set_during_pouring_and_restored(tmp_path):
     assert sim.model.pairs.mu.numpy()[r.bead * n + r.bead] == pytest.approx(0.5)
     with pytest.raises(ConfigError):
         sim.set_pair(r.bead, r.bead, mu=-1.0)
+
+
+SHIPPED = sorted((__import__("pathlib").Path(__file__).resolve().parents[1] / "scenarios").glob("*/*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[f"{p.parent.name}/{p.stem}" for p in SHIPPED])
+def test_shipped_scenarios_validate(path):
+    # every scenario in scenarios/ passes validation, and its name is its file's stem: the GPU
+    # study (scenarios/study/run_gpu.sh) and the reduced results in results/ go by that name
+    scn = Scenario.from_yaml(str(path))
+    assert scn.resolved["name"] == path.stem
+    assert scn.resolved["derived"]["bead_count"] > 0
