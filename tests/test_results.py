@@ -126,7 +126,7 @@ def test_rotation_stage_matches_the_runner():
 def test_reduce_keeps_attributes_timeseries_analysis_bitwise_and_drops_snapshots(run_file):
     src = run_file["path"]
     red = str(run_file["tmp"] / "reduced.h5")
-    rep = results.reduce(src, red)
+    rep = results.reduce(src, red, fields="float64")
     assert rep["snapshots_dropped"] == 4 and rep["bytes_out"] < rep["bytes_in"] / 2
     with h5py.File(src) as a, h5py.File(red) as b:
         for k, v in a.attrs.items():
@@ -170,6 +170,42 @@ def test_reduce_keeps_attributes_timeseries_analysis_bitwise_and_drops_snapshots
         analyze(red, vti=False, log=lambda *a: None)
     with pytest.raises(ConfigError, match="run file itself"):
         results.reduce(red, red)
+
+
+def test_reduce_float32_fields(run_file, tmp_path):
+    # the default for results/: analysis fields rounded to float32, |x - f32(x)| <= 2^-24 |x|
+    # (round to nearest), the principal axes left out and recomputed from the stress; the time
+    # series and attributes bitwise; reducing the reduced file again keeps its record
+    src = run_file["path"]
+    red, again = str(tmp_path / "r32.h5"), str(tmp_path / "r32_again.h5")
+    results.reduce(src, red)
+    with h5py.File(src) as a, h5py.File(red) as b:
+        assert b.attrs["reduced_fields"] == "float32"
+        for g in a["analysis"]:
+            ga, gb = a["analysis"][g], b["analysis"][g]
+            for k in ("stress", "pressure", "volume_fraction", "points"):
+                x, y = ga[k][()], gb[k][()]
+                assert y.dtype == np.float32
+                np.testing.assert_allclose(y, x, rtol=2.0**-24, atol=0)
+            assert "principal_stresses" in ga and "principal_stresses" not in gb
+            lam_a, _ = results.principal_fields(ga)
+            lam_b, vec_b = results.principal_fields(gb)
+            # eigenvalues of the float32-rounded tensor: within float32 rounding of the largest
+            np.testing.assert_allclose(lam_b, lam_a, rtol=0, atol=1e-6 * np.abs(lam_a).max())
+            S = gb["stress"][()].astype(np.float64)
+            np.testing.assert_allclose(np.einsum("nij,nj->ni", S, vec_b[:, :, 0]), lam_b[:, :1] * vec_b[:, :, 0],
+                                       rtol=0, atol=1e-9 * np.abs(lam_b).max())
+        for k in TIMESERIES:
+            assert a["timeseries"][k][()].tobytes() == b["timeseries"][k][()].tobytes(), k
+    results.reduce(red, again)
+    with h5py.File(red) as b, h5py.File(again) as c:
+        assert c.attrs["reduced_from"] == "synthetic.h5"
+        assert c["snapshots"].attrs["dropped"] == 4
+        np.testing.assert_array_equal(c["snapshots"].attrs["dropped_turns"], b["snapshots"].attrs["dropped_turns"])
+        assert c["analysis/stationary_rotating/stress"][()].tobytes() == b["analysis/stationary_rotating/stress"][()].tobytes()
+    assert results.drag_table([again])[0]["drag_stationary"] == results.drag_table([src])[0]["drag_stationary"]
+    with pytest.raises(ConfigError, match="fields = 'float16': allowed: float32, float64"):
+        results.reduce(src, str(tmp_path / "x.h5"), fields="float16")
 
 
 def test_reduced_file_feeds_the_plots(run_file, tmp_path):

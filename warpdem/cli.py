@@ -43,6 +43,8 @@ def main(argv=None) -> int:
     rd = sub.add_parser("reduce", help="copy a run without its snapshots (attributes, time series, analyses) for results/")
     rd.add_argument("file")
     rd.add_argument("output")
+    rd.add_argument("--fields", choices=("float32", "float64"), default="float32",
+                    help="analysis fields rounded to float32 without their principal axes (default: a third of the size) or kept bitwise")
     args = p.parse_args(argv)
     if args.command in ("run", "info", "analyze", "plot", "reduce"):
         import warp as wp  # noqa: PLC0415
@@ -59,7 +61,7 @@ def main(argv=None) -> int:
             if args.command == "reduce":
                 from .results import reduce  # noqa: PLC0415
 
-                sizes = reduce(args.file, args.output)
+                sizes = reduce(args.file, args.output, fields=args.fields)
                 print(f"wrote {args.output}: {sizes}")
                 return 0
             if args.command == "plot":

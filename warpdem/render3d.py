@@ -160,8 +160,10 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
         else:
             pl.add_text("no isosurface at these levels", position="lower_left", font_size=10, color="red")
     elif figure == "ellipsoids":
-        lam = g["principal_stresses"][()].reshape(shape + (3,))
-        vec = g["principal_directions"][()].reshape(shape + (3, 3))
+        from .results import principal_fields  # noqa: PLC0415
+
+        lam, vec = principal_fields(g)
+        lam, vec = lam.reshape(shape + (3,)), vec.reshape(shape + (3, 3))
         # about isotropic spacing of the subsample, coarsened until it has at most max_glyphs points
         cell = np.array([_spacing(a) for a in axes])
         base = np.array([max(1, round(cell.max() / c)) if n > 1 else 1 for c, n in zip(cell, shape)])

@@ -55,19 +55,31 @@ def _copy_attrs(src, dst):
         dst.attrs[k] = v
 
 
-def _copy(obj, dst, name, level):
+# analysis datasets `reduce(fields="float32")` leaves out: the eigen-decomposition of `stress`,
+# which `principal_fields` recomputes (coarse.principal_stresses)
+DERIVED_FIELDS = ("principal_stresses", "principal_directions")
+
+
+def _copy(obj, dst, name, level, fields="float64", in_analysis=False):
     import h5py  # noqa: PLC0415
 
     if isinstance(obj, h5py.Group):
         g = dst.create_group(name)
         _copy_attrs(obj, g)
         for k in obj:
-            _copy(obj[k], g, k, level)
+            if fields == "float32" and in_analysis and k in DERIVED_FIELDS and isinstance(obj[k], h5py.Dataset):
+                continue
+            _copy(obj[k], g, k, level, fields, in_analysis or name == "analysis")
         return
     data = obj[()]
-    # gzip + shuffle is lossless: the values stay bitwise those of the run
+    dtype = obj.dtype
+    # the coarse-grained fields carry a statistical uncertainty of percents: float32's rounding
+    # (2^-24 relative) is far below it and halves them; the time series stay bitwise
+    if fields == "float32" and in_analysis and dtype == np.float64 and obj.shape and obj.size >= 64:
+        data, dtype = data.astype(np.float32), np.dtype(np.float32)
+    # gzip + shuffle is lossless
     kw = dict(compression="gzip", compression_opts=level, shuffle=True) if level and obj.shape and obj.size >= 64 else {}
-    ds = dst.create_dataset(name, data=data, dtype=obj.dtype, **kw)
+    ds = dst.create_dataset(name, data=data, dtype=dtype, **kw)
     _copy_attrs(obj, ds)
 
 
@@ -75,17 +87,24 @@ def _snapshot_order(keys):
     return sorted(keys, key=lambda k: (0, int(k)) if k.isdigit() else (1, k))
 
 
-def reduce(run_path: str, out_path: str, level: int = 4) -> dict:
+def reduce(run_path: str, out_path: str, level: int = 4, fields: str = "float32") -> dict:
     """Write `out_path`, a copy of the run file `run_path` without the raw snapshots: every root
     attribute, `timeseries/`, `analysis/` (and any other group) with their attributes, and an
     empty `snapshots/` group whose attributes list what was dropped (`dropped`, `dropped_turns`
     [turn], `dropped_time` [s], `dropped_step`), so that open_output, info and the plots read it.
-    Datasets are gzip-compressed (level 0: none); values are bitwise those of the run. Written
-    to a temporary file and renamed. Returns {"snapshots_dropped", "bytes_in", "bytes_out"}."""
+    Datasets are gzip-compressed (level 0: none). fields = "float32" (the default, for results/):
+    the analysis fields (float64 arrays of >= 64 values) are rounded to float32 (relative
+    error <= 2^-24) and their principal stresses and directions left out (`principal_fields`
+    recomputes them from the stress), a third of the size; everything else is bitwise that of
+    the run. fields = "float64": every value bitwise. A reduced file may be reduced again (its
+    record of the dropped snapshots is kept). Written to a temporary file and renamed.
+    Returns {"snapshots_dropped", "bytes_in", "bytes_out"}."""
     import h5py  # noqa: PLC0415
 
     from .runner import open_output  # noqa: PLC0415
 
+    if fields not in ("float32", "float64"):
+        raise ConfigError([f"reduce: fields = {fields!r}: allowed: float32, float64"])
     if os.path.exists(out_path) and os.path.samefile(run_path, out_path):
         raise ConfigError([f"reduce: the output {out_path!r} is the run file itself; give another path"])
     tmp = out_path + ".tmp"
@@ -93,17 +112,31 @@ def reduce(run_path: str, out_path: str, level: int = 4) -> dict:
         _copy_attrs(src, dst)
         for name in src:
             if name != "snapshots":
-                _copy(src[name], dst, name, level)
+                _copy(src[name], dst, name, level, fields)
         snaps = dst.create_group("snapshots")
         keys = _snapshot_order(src["snapshots"].keys()) if "snapshots" in src else []
         if "snapshots" in src:
             _copy_attrs(src["snapshots"], snaps)
-        snaps.attrs["dropped"] = len(keys)
-        for a, dtype in (("turns", np.float64), ("time", np.float64), ("step", np.int64)):
-            snaps.attrs[f"dropped_{a}"] = np.array([src["snapshots"][k].attrs.get(a, -1) for k in keys], dtype=dtype)
-        dst.attrs["reduced_from"] = os.path.basename(run_path)
+        if keys or "dropped" not in snaps.attrs:  # else a reduced file: keep what its reduction dropped
+            snaps.attrs["dropped"] = len(keys)
+            for a, dtype in (("turns", np.float64), ("time", np.float64), ("step", np.int64)):
+                snaps.attrs[f"dropped_{a}"] = np.array([src["snapshots"][k].attrs.get(a, -1) for k in keys], dtype=dtype)
+        if "reduced_from" not in src.attrs:
+            dst.attrs["reduced_from"] = os.path.basename(run_path)
+        dst.attrs["reduced_fields"] = fields
     os.replace(tmp, out_path)
     return {"snapshots_dropped": len(keys), "bytes_in": os.path.getsize(run_path), "bytes_out": os.path.getsize(out_path)}
+
+
+def principal_fields(group) -> tuple[np.ndarray, np.ndarray]:
+    """(principal stresses [Pa] descending, (n, 3); directions, (n, 3, 3), as columns) of an open
+    analysis group: stored by `warpdem analyze`, recomputed from `stress` where `reduce` left
+    them out."""
+    if all(k in group for k in DERIVED_FIELDS):
+        return group["principal_stresses"][()], group["principal_directions"][()]
+    from .coarse import principal_stresses  # noqa: PLC0415
+
+    return principal_stresses(group["stress"][()].astype(np.float64))
 
 
 # ---------------------------------------------------------------------------------- drag
