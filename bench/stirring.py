@@ -144,13 +144,14 @@ def kernel_split(sim, reps):
 
 def bytes_per_bead_step(sim):
     """Bytes a step must move per bead: every per-bead array each kernel reads or writes once,
-    plus the neighbour slots in use (index + spring read and written) and the wall springs;
-    neighbours' positions and velocities are assumed to come from cache."""
+    plus the neighbour slots in use (index + spring read and written), the wall springs and
+    the per-bead wall forces (written); neighbours' positions and velocities are assumed to
+    come from cache."""
     nbr = float(sim.contacts.nbr_count.numpy().mean())
     walls = sim.model.wall_count
     # one pass of integrate_end_begin: inv m, inv I; f t f_ext; near flag; x v w in + out; x_at_build
     integrate = (4 + 4) + 3 * 12 + 4 + (24 + 12 + 12) * 2 + 24
-    pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * 24 + 12 + 12  # radius mat id inv m; x v w; count; wall springs; f t
+    pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * (24 + 12) + 12 + 12  # radius mat id inv m; x v w; count; wall springs, wall forces; f t
     pairs = nbr * (4 + 24)  # neighbour index; spring in + out
     return integrate + pforces + pairs, nbr
 

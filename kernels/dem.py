@@ -112,11 +112,10 @@ def advance_clock(
     mesh_offset: wp.array(dtype=wp.vec3d),
     mesh_force: wp.array(dtype=wp.vec3d),
     mesh_torque: wp.array(dtype=wp.vec3d),
-    wall_force: wp.array(dtype=wp.vec3d),
-    wall_torque: wp.array(dtype=wp.vec3d),
     flags: wp.array(dtype=wp.int32),
 ):
-    """One thread: advance time, the prescribed mesh motion, and clear the force reductions."""
+    """One thread: advance time and the prescribed mesh motion, and clear the mesh force
+    reductions (the wall sums are made on demand: `sum_wall_forces`)."""
     h = dt[0]
     time[0] = time[0] + h
     step[0] = step[0] + wp.int64(1)
@@ -128,9 +127,6 @@ def advance_clock(
         mesh_offset[m] = mesh_offset[m] + mesh_velocity[m] * h
         mesh_force[m] = wp.vec3d(0.0, 0.0, 0.0)
         mesh_torque[m] = wp.vec3d(0.0, 0.0, 0.0)
-    for w in range(wall_force.shape[0]):
-        wall_force[w] = wp.vec3d(0.0, 0.0, 0.0)
-        wall_torque[w] = wp.vec3d(0.0, 0.0, 0.0)
 
 
 @wp.kernel
@@ -819,14 +815,16 @@ def particle_forces(
     pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
-    wall_force: wp.array(dtype=wp.vec3d),
-    wall_torque: wp.array(dtype=wp.vec3d),
+    wall_contact_force: wp.array2d(dtype=wp.vec3),
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
 ):
     """One thread per particle gathers its particle-particle and analytic-wall forces
     (`pair_contact` for each touching slot, in slot order: the sum is deterministic without
-    atomics, and Newton's third law holds exactly).
+    atomics, and Newton's third law holds exactly). The force [N] of each wall on the
+    particle is also left in wall_contact_force[wall, i] (zero where it does not touch):
+    `sum_wall_forces` reduces it per wall when the host asks, because float64 atomics on one
+    address per wall, here, cost 15.7 us of a 263 us step (H100, 350k beads).
 
     two_pass = 0: one walk over the slots, the contact law where a slot touches (the CPU
     default). two_pass = 1 (the CUDA default): the slots in chunks of 32, first a cheap
@@ -901,17 +899,45 @@ def particle_forces(
                 delta, n, vi, wi, wp.vec3(0.0), ri, mi, pairs.y_eff[k], pairs.g_eff[k], pairs.beta[k], pairs.mu[k], wall_spring[wl, i], h
             )
             wall_spring[wl, i] = spring
+            wall_contact_force[wl, i] = force
             fsum = fsum + force
             tsum = tsum + tq
-            fw = -wp.vec3d(force)
-            wp.atomic_add(wall_force, wl, fw)
-            wp.atomic_add(wall_torque, wl, wp.cross(xi - wp.vec3d(n) * gap, fw))
             if rec.enabled != 0:
                 record_contact(rec, CONTACT_WALL, pid_i, wl, force, wp.vec3d(n) * gap, flags)
         else:
             wall_spring[wl, i] = wp.vec3(0.0)
+            wall_contact_force[wl, i] = wp.vec3(0.0)
     f[i] = fsum
     torque[i] = tsum
+
+
+@wp.kernel
+def sum_wall_forces(
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    wall_contact_force: wp.array2d(dtype=wp.vec3),
+    wall_force: wp.array(dtype=wp.vec3d),
+    wall_torque: wp.array(dtype=wp.vec3d),
+):
+    """One thread per particle, on the host's demand (outside any step): adds the force [N] on
+    each wall from this particle at the last evaluation of `particle_forces`, and its torque
+    [N m] about the origin, into wall_force / wall_torque (zeroed by the caller). The contact
+    point is recomputed from the current position, which is the evaluation's: the drift
+    comes before the evaluation in a step (integrate_begin), the step's end (integrate_end)
+    changes only v and w. The sums atomics in particle_forces made before; on the CPU
+    (threads in order) bitwise the same."""
+    i = wp.tid()
+    xi = x[i]
+    for wl in range(wall_kind.shape[0]):
+        force = wall_contact_force[wl, i]
+        if force[0] != 0.0 or force[1] != 0.0 or force[2] != 0.0:  # skipping a zero adds nothing
+            gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
+            fw = -wp.vec3d(force)
+            wp.atomic_add(wall_force, wl, fw)
+            wp.atomic_add(wall_torque, wl, wp.cross(xi - wp.vec3d(n) * gap, fw))
 
 
 @wp.kernel

@@ -43,6 +43,34 @@ def test_pair_forces_obey_newton_three(settled):
     np.testing.assert_allclose(total, -sim.wall_forces().sum(axis=0), atol=1e-5 * weight)
 
 
+def test_wall_sums_match_the_contact_list(settled, device):
+    # The walls' forces and torques are summed on demand from the per-bead wall forces of the
+    # last evaluation. Reference: the recorded step's contact list, where a wall contact
+    # carries the force on the bead from wall id_j and the branch from the contact point to
+    # the bead's centre, so the wall gets -force at x - branch (torque about the origin). Both
+    # sum the same float32 forces in float64, in other orders: 1e-6 W and 1e-6 W x 1 cm bound
+    # them (float32 rounding of the sum). A load_state keeps the last evaluation's values, and
+    # reading twice gives the same (the sums are redone, not accumulated).
+    sim, _, _ = box_column(device, config=wd.SimulationConfig(damping=20.0, check_every=500))
+    weight = sim.model.particle_mass_host.sum() * G
+    sim.load_state(settled.get_state())
+    np.testing.assert_allclose(sim.wall_forces(), settled.wall_forces(), rtol=0, atol=1e-6 * weight)
+    rec = sim.record_step()
+    x = sim.positions()
+    walls = sim.model.wall_count
+    f_ref, t_ref = np.zeros((walls, 3)), np.zeros((walls, 3))
+    on_wall = rec["kind"] == 1
+    assert on_wall.sum() > 50  # the column presses on the floor and the four side walls
+    for i, w, f, b in zip(rec["id_i"][on_wall], rec["id_j"][on_wall], rec["force"][on_wall], rec["branch"][on_wall]):
+        f_ref[w] -= f
+        t_ref[w] += np.cross(x[i] - b, -f)
+    wf, wt = sim.wall_forces(), sim.wall_torques()
+    np.testing.assert_allclose(wf, f_ref, rtol=0, atol=1e-6 * weight)
+    np.testing.assert_allclose(wt, t_ref, rtol=0, atol=1e-6 * weight * 1e-2)
+    np.testing.assert_array_equal(sim.wall_forces(), wf)
+    np.testing.assert_array_equal(sim.wall_torques(), wt)
+
+
 @pytest.mark.parametrize("pair_once", [False, True], ids=["both_sides", "pair_once"])
 def test_history_survives_rebuilds_resorting_and_reload(settled, device, pair_once):
     # The settled state is saved and loaded into (a) a plain simulation and (b) one that

@@ -148,7 +148,9 @@ class Contacts:
     in the orientation of the lower persistent id; at a rebuild springs are carried to the
     new slots by the partner's persistent id. mesh_contact_key/spring[s, i] hold the springs
     of particle i against mesh features (flat face, sharp edge or corner), keyed by feature
-    id; wall_spring[w, i] against analytic wall w."""
+    id; wall_spring[w, i] against analytic wall w. wall_contact_force[w, i] is the force [N]
+    of wall w on particle i at the last force evaluation (zero where they do not touch):
+    `Simulation.wall_forces` sums it per wall on demand."""
 
     def __init__(self, model: Model, cfg: SimulationConfig, pair_once: bool = False):
         dev = model.device
@@ -176,6 +178,9 @@ class Contacts:
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.stash_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
         self.wall_spring = wp.zeros((max(model.wall_count, 1), n), dtype=wp.vec3, device=dev)
+        # written by every evaluation, so (unlike wall_spring) not permuted at rebuilds: a
+        # rebuild inside a step is followed by the evaluation, and load_state writes it after its own
+        self.wall_contact_force = wp.zeros((max(model.wall_count, 1), n), dtype=wp.vec3, device=dev)
         self.mesh_contact_key = wp.full((K, n), -1, dtype=wp.int32, device=dev)
         self.mesh_contact_spring = wp.zeros((K, n), dtype=wp.vec3, device=dev)
         has_mesh = model.mesh_count > 0
@@ -234,6 +239,7 @@ class Simulation:
         self.mesh_hi = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.mesh_force = wp.zeros(M, dtype=wp.vec3d, device=dev)
         self.mesh_torque = wp.zeros(M, dtype=wp.vec3d, device=dev)
+        # per-wall sums of contacts.wall_contact_force, made on demand (_sum_wall_forces)
         self.wall_force = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
         self.wall_torque = wp.zeros(model.wall_count, dtype=wp.vec3d, device=dev)
         self.diag_ke = wp.zeros(1, dtype=wp.float64, device=dev)
@@ -327,7 +333,7 @@ class Simulation:
                 self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
 
         rec("clock", dem.advance_clock, 1, [self.dt, st.time, st.step, int(cfg.force_rebuild_every), m.mesh_omega, m.mesh_velocity,
-                                            st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.wall_force, self.wall_torque, self.flags])
+                                            st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.flags])
         rec("vertices", dem.update_mesh_vertices, m.mesh_vertex_count, [m.vertex_local, m.vertex_mesh, m.mesh_pivot, m.mesh_axis, st.mesh_angle,
                                                                       st.mesh_offset, self.vertex_at_build, half_skin_sq, self.vertex_world, self.flags])
         lo, hi, check = self._domain
@@ -346,7 +352,10 @@ class Simulation:
                                                 0, 0, self.dt,  # two_pass, once: set_pair_two_pass, set_pair_once
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
                                                 c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv, c.pair_out,
-                                                st.particle_f, st.particle_t, self.wall_force, self.wall_torque, self.flags, self._rec_off])
+                                                st.particle_f, st.particle_t, c.wall_contact_force, self.flags, self._rec_off])
+        # on the host's demand (wall_forces), never in a step
+        rec("wall_sums", dem.sum_wall_forces, n, [m.wall_kind, m.wall_point, m.wall_axis, m.wall_radius, st.particle_x, c.wall_contact_force,
+                                                  self.wall_force, self.wall_torque])
         if c.pair_once_capable:
             rec("pmirror", dem.add_mirrored_pair_forces, n, [m.particle_radius, c.pair_recv, c.pair_out, st.particle_f, st.particle_t])
             rec("pair_mirror", dem.build_pair_mirror, n, [m.particle_id, c.nbr_count, c.nbr_index, c.pair_side, c.pair_mirror])
@@ -670,7 +679,9 @@ class Simulation:
     def get_state(self) -> dict:
         """The complete dynamic state as numpy arrays in persistent-id order, contact history
         included (pair springs keyed by both partners' ids, wall springs by wall index, mesh
-        springs by feature key). `load_state` restores it, on this or another device."""
+        springs by feature key), and the walls' forces on the beads at the last evaluation (by
+        wall index, like particle_f: `wall_forces` sums them). `load_state` restores it, on this
+        or another device."""
         order = self._order()
         st, c = self.state, self.contacts
         pid = self.model.particle_id.numpy()
@@ -693,6 +704,11 @@ class Simulation:
         w_w, w_i = np.nonzero(np.any(ws != 0, axis=2))
         out["wall_ids"] = np.stack([pid[w_i], w_w], axis=1).astype(np.int64)
         out["wall_spring"] = ws[w_w, w_i]
+        # the walls' forces on the beads at the last evaluation, like particle_f (wall_forces sums them)
+        wf = c.wall_contact_force.numpy()[: self.model.wall_count]
+        f_w, f_i = np.nonzero(np.any(wf != 0, axis=2))
+        out["wall_contact_ids"] = np.stack([pid[f_i], f_w], axis=1).astype(np.int64)
+        out["wall_contact_force"] = wf[f_w, f_i]
         mk, ms = c.mesh_contact_key.numpy(), c.mesh_contact_spring.numpy()
         m_s, m_i = np.nonzero(mk >= 0)
         out["mesh_ids"] = np.stack([pid[m_i], mk[m_s, m_i]], axis=1).astype(np.int64)
@@ -700,7 +716,8 @@ class Simulation:
         return out
 
     def _exact_arrays(self) -> dict:
-        """Every device array whose value carries into the next step, by name."""
+        """Every device array whose value carries into the next step, or that a host view reads
+        (contacts.wall_contact_force, for wall_forces), by name."""
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
         derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out")  # from the list, or rewritten each step
@@ -723,6 +740,10 @@ class Simulation:
 
     def restore_exact_state(self, d: dict):
         arrays = self._exact_arrays()
+        if "contacts.wall_contact_force" not in d:
+            # a checkpoint written before the per-bead wall forces existed: they do not carry
+            # into the next step, so it still continues exactly; wall_forces() reads zero until then
+            d = dict(d, **{"contacts.wall_contact_force": np.zeros(arrays["contacts.wall_contact_force"].shape + (3,), dtype=np.float32)})
         missing = sorted(set(arrays) - set(d))
         if missing:
             raise ConfigError([f"exact state lacks {missing[:5]}: it was written by another model or version"])
@@ -779,6 +800,12 @@ class Simulation:
         self.flags.zero_()
         self._launch("vertices")
         self._rebuild(from_stash=True)
+        # written after the rebuild, in the storage order it chose (the array is not permuted);
+        # a state saved before it existed has none: zero until the next step
+        wf = np.zeros(c.wall_contact_force.shape + (3,), dtype=np.float32)
+        fids = np.asarray(d.get("wall_contact_ids", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
+        wf[fids[:, 1], fids[:, 0]] = np.asarray(d.get("wall_contact_force", np.zeros((0, 3)))).reshape(-1, 3)
+        c.wall_contact_force.assign(np.ascontiguousarray(wf[:, m.particle_id.numpy()]))
         self.check()
 
     # ------------------------------------------------------------------ host views (persistent-id order)
@@ -831,11 +858,20 @@ class Simulation:
 
     def wall_forces(self) -> np.ndarray:
         """(W, 3) force [N] on each analytic wall, last step."""
-        return self.wall_force.numpy().copy()
+        return self._sum_wall_forces()[0]
 
     def wall_torques(self) -> np.ndarray:
         """(W, 3) torque [N m] about the world origin on each analytic wall, last step."""
-        return self.wall_torque.numpy().copy()
+        return self._sum_wall_forces()[1]
+
+    def _sum_wall_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The walls' forces [N] and torques [N m] of the last evaluation, summed now from the
+        per-bead wall forces (kept out of the step: its atomics cost ~6 % of a step on the H100)."""
+        self.wall_force.zero_()
+        self.wall_torque.zero_()
+        if self.model.wall_count:
+            self._launch("wall_sums")
+        return self.wall_force.numpy().copy(), self.wall_torque.numpy().copy()
 
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy [J] (float64 sum on the host)."""
@@ -917,9 +953,11 @@ def subset_state(d: dict, keep) -> dict:
     pairs = np.asarray(d["pair_ids"]).reshape(-1, 2)
     ok = (new_id[pairs[:, 0]] >= 0) & (new_id[pairs[:, 1]] >= 0)
     out["pair_ids"], out["pair_spring"] = new_id[pairs[ok]], np.asarray(d["pair_spring"])[ok]
-    for key in ("wall", "mesh"):
+    for key, value in (("wall", "wall_spring"), ("mesh", "mesh_spring"), ("wall_contact", "wall_contact_force")):
+        if f"{key}_ids" not in d:  # wall_contact_*: absent from states saved before it existed
+            continue
         ids = np.asarray(d[f"{key}_ids"]).reshape(-1, 2)
         ok = new_id[ids[:, 0]] >= 0
         out[f"{key}_ids"] = np.column_stack([new_id[ids[ok, 0]], ids[ok, 1]])
-        out[f"{key}_spring"] = np.asarray(d[f"{key}_spring"])[ok]
+        out[value] = np.asarray(d[value])[ok]
     return out
