@@ -927,8 +927,8 @@ def sum_wall_forces(
     [N m] about the origin, into wall_force / wall_torque (zeroed by the caller). The contact
     point is recomputed from the current position, which is the evaluation's: the drift
     comes before the evaluation in a step (integrate_begin), the step's end (integrate_end)
-    changes only v and w. The sums atomics in particle_forces made before; on the CPU
-    (threads in order) bitwise the same."""
+    changes only v and w. These are the sums particle_forces made with atomics in every step
+    before; on the CPU (threads in order) bitwise equal to them."""
     i = wp.tid()
     xi = x[i]
     for wl in range(wall_kind.shape[0]):
