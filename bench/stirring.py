@@ -122,7 +122,7 @@ def kernel_split(sim, reps):
     saved = sim.exact_state()
     groups = {
         "integration": ["clock", "vertices", "end_begin"],  # a step inside a block (Simulation._block)
-        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else ["pforces"],
+        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else (["ptouch", "pmasked"] if sim._pair_split else ["pforces"]),
         "mesh contacts": ["mforces"],
     }
     out = {}
@@ -221,14 +221,17 @@ def main():
     ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
     ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
-    ap.add_argument("--pair-passes", choices=("1", "2", "both"), default="both",
-                    help="particle_forces with one or two walks over the neighbour slots (both: one row each)")
+    ap.add_argument("--pair-passes", default="both",
+                    help="particle_forces walking the neighbour slots once (1), twice (2), or after the overlap test in its own kernel "
+                         "(split: SimulationConfig.pair_split); a comma list, one row each; both = 1,2")
     ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
                     help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
     ap.add_argument("--pair-once", choices=("on", "off", "both"), default="both",
                     help="each particle pair evaluated once (SimulationConfig.pair_once) or by both partners (both: one row each)")
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
+    if args.pair_passes != "both" and not set(args.pair_passes.split(",")) <= {"1", "2", "split"}:
+        ap.error(f"--pair-passes {args.pair_passes!r}: a comma list of 1, 2, split (or both)")
     wp.config.quiet = True
     wp.init()
     dev = wp.get_device(args.device)
@@ -254,12 +257,13 @@ def main():
                 run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
                 run.sim.load_state(start)
             streams = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
-            passes = (1, 2) if args.pair_passes == "both" else (int(args.pair_passes),)
+            passes = ("1", "2") if args.pair_passes == "both" else tuple(args.pair_passes.split(","))
             onces = ("off", "on") if args.pair_once == "both" else (args.pair_once,)
             for stream, once, npass in [(s, o, p) for s in (streams if dev.is_cuda else ("off",)) for o in onces
-                                        for p in (passes if o == "off" else (2,))]:  # pair_once has its own walk
+                                        for p in (passes if o == "off" else ("2",))]:  # pair_once has its own walk
                 run.sim.set_mesh_stream(stream == "on")
-                run.sim.set_pair_two_pass(npass == 2)
+                run.sim.set_pair_two_pass(npass == "2")
+                run.sim.set_pair_split(npass == "split")
                 run.sim.set_pair_once(once == "on")
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
@@ -267,7 +271,7 @@ def main():
                     print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, once {once}, {npass} pass(es)] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
-                rows[-1]["pair_passes"] = npass if once == "off" else "-"
+                rows[-1]["pair_passes"] = (npass if npass == "split" else int(npass)) if once == "off" else "-"
                 rows[-1]["pair_once"] = once
             if args.json:
                 with open(args.json, "w") as fh:

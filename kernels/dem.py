@@ -777,6 +777,92 @@ def pair_contact(
     return fsum - n * fn - ft, tsum - cb * nxft
 
 
+@wp.kernel
+def pair_touch_masks(
+    # model
+    radius: wp.array(dtype=float),
+    # state in
+    x: wp.array(dtype=wp.vec3d),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    # out
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    pair_touch: wp.array(dtype=wp.uint64),
+):
+    """SimulationConfig.pair_split: the first walk of particle_forces as a kernel of its own.
+    Bit s of pair_touch[i] is set where the neighbour in slot s overlaps particle i; the springs
+    of the other slots are cleared. Few registers (48 for sm_90, no spill: 40 warps resident
+    a multiprocessor, against 24 for particle_forces' 80; capped at 40 it spills 24 B, at 32
+    72 B), so more of the neighbours' position gathers are in flight. Needs at most 64 slots."""
+    i = wp.tid()
+    xi = x[i]
+    ri = radius[i]
+    touch = wp.uint64(0)
+    for s in range(nbr_count[i]):
+        if pair_touches(xi, ri, nbr_index[s, i], x, radius):
+            touch = touch | (wp.uint64(1) << wp.uint64(s))
+        else:
+            pair_spring[s, i] = wp.vec3(0.0)
+    pair_touch[i] = touch
+
+
+@wp.func
+def add_wall_forces(
+    i: int,
+    pid_i: int,
+    xi: wp.vec3d,
+    ri: float,
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    wall_material: wp.array(dtype=wp.int32),
+    max_overlap_fraction: float,
+    h: float,
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    wall_spring: wp.array2d(dtype=wp.vec3),
+    wall_contact_force: wp.array2d(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
+    fsum: wp.vec3,
+    tsum: wp.vec3,
+):
+    """fsum, tsum plus the force [N] and torque [N m] of every analytic wall particle i
+    touches; updates its wall springs and leaves each wall's force in wall_contact_force[wl, i]
+    (zero where it does not touch: `sum_wall_forces` reads it)."""
+    nm = pairs.n_materials
+    vi = v[i]
+    wi = w[i]
+    im = inv_mass[i]
+    mi = float(0.0)
+    if im > 0.0:
+        mi = 1.0 / im
+    for wl in range(wall_kind.shape[0]):
+        gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
+        delta = float(wp.float64(ri) - gap)  # in float64: the gap is ~r, the overlap ~1e-5 r
+        if delta > 0.0 and im > 0.0:
+            if delta > max_overlap_fraction * 2.0 * ri:
+                flags[ERR_WALL_OVERLAP] = 1
+            k = material[i] * nm + wall_material[wl]
+            force, tq, spring = wall_contact(
+                delta, n, vi, wi, wp.vec3(0.0), ri, mi, pairs.y_eff[k], pairs.g_eff[k], pairs.beta[k], pairs.mu[k], wall_spring[wl, i], h
+            )
+            wall_spring[wl, i] = spring
+            wall_contact_force[wl, i] = force
+            fsum = fsum + force
+            tsum = tsum + tq
+            if rec.enabled != 0:
+                record_contact(rec, CONTACT_WALL, pid_i, wl, force, wp.vec3d(n) * gap, flags)
+        else:
+            wall_spring[wl, i] = wp.vec3(0.0)
+            wall_contact_force[wl, i] = wp.vec3(0.0)
+    return fsum, tsum
+
+
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
 # spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
@@ -832,8 +918,8 @@ def particle_forces(
     slots only, taken in slot order from a bit mask. About half the slots touch, at different
     slot numbers in neighbouring threads, so in one walk a warp runs the law with most of its
     threads idle (Nsight Compute on the H100: 14.3 of 32 active); in two, the k-th contact of
-    every thread runs together. Both give bitwise the same result; two_pass is uniform over
-    the launch, so the branch costs nothing.
+    every thread runs together. Both give bitwise the same result (and so does
+    `particle_forces_masked`); two_pass is uniform over the launch, so the branch costs nothing.
 
     once = 1 (SimulationConfig.pair_once): each pair is evaluated by its lower-id particle
     only (the slots not flagged in pair_side), which adds its force and leaves it in the
@@ -907,6 +993,60 @@ def particle_forces(
         else:
             wall_spring[wl, i] = wp.vec3(0.0)
             wall_contact_force[wl, i] = wp.vec3(0.0)
+    f[i] = fsum
+    torque[i] = tsum
+
+
+@wp.kernel(cuda_max_registers=80)
+def particle_forces_masked(
+    # model
+    radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    wall_material: wp.array(dtype=wp.int32),
+    max_overlap_fraction: float,
+    dt: wp.array(dtype=wp.float64),
+    # state in
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    pair_touch: wp.array(dtype=wp.uint64),
+    pair_mirror: wp.array2d(dtype=wp.int32),
+    # state in/out
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    wall_spring: wp.array2d(dtype=wp.vec3),
+    # out
+    pair_recv: wp.array(dtype=wp.uint64),
+    pair_out: wp.array2d(dtype=vec8f),
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    wall_contact_force: wp.array2d(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
+):
+    """SimulationConfig.pair_split: particle_forces' second walk alone, the contact law for the
+    slots `pair_touch_masks` found touching, in slot order, then the walls: bitwise the same
+    forces as particle_forces with both-sides evaluation, without the overlap walk's code and
+    registers. (pair_mirror, pair_recv, pair_out: pair_contact's pair_once arguments, unused.)"""
+    i = wp.tid()
+    h = float(dt[0])
+    pid_i = particle_id[i]
+    fsum = wp.vec3(0.0)
+    tsum = wp.vec3(0.0)
+    touch = pair_touch[i]
+    for _t in range(wp.bit_count(touch)):
+        s, touch = pop_lowest_bit(touch)
+        fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
+                                  x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
+    fsum, tsum = add_wall_forces(i, pid_i, x[i], radius[i], inv_mass, material, pairs, wall_kind, wall_point, wall_axis, wall_radius,
+                                 wall_material, max_overlap_fraction, h, v, w, wall_spring, wall_contact_force, flags, rec, fsum, tsum)
     f[i] = fsum
     torque[i] = tsum
 

@@ -116,3 +116,18 @@ def test_pair_once_graph_equals_eager():
     eager.restore_exact_state(saved)
     eager.run(1)
     np.testing.assert_allclose(once, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())
+
+
+def test_pair_split_graph_equals_two_pass_eager():
+    # pair_split on CUDA: pair_touch_masks then particle_forces reading its masks, captured with
+    # the mesh stream, bitwise equal to the two-walk kernel's eager steps (the same contacts in
+    # the same order; tests/test_mesh_contacts.py::test_pair_kernel_walks_agree_bitwise on the CPU)
+    from util import beads_on_turntable
+
+    two = beads_on_turntable("cuda:0", pair_two_pass=True, mesh_stream=False, use_graph=False)
+    split = beads_on_turntable("cuda:0", pair_split=True, mesh_stream=True, use_graph=True)
+    two.run(1500)
+    split.run(1500)
+    assert split.rebuilds == two.rebuilds > 1
+    np.testing.assert_array_equal(split.positions(), two.positions())
+    np.testing.assert_array_equal(split.forces(), two.forces())

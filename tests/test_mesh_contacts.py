@@ -588,21 +588,34 @@ def test_fused_half_kicks_equal_single_steps(device):
     np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)
 
 
-def test_pair_kernel_one_and_two_passes_agree_bitwise(device):
-    # particle_forces walks the neighbour slots once (contact law where a slot touches) or
-    # twice (overlap test, then the law for the touching slots from a bit mask): the same
-    # contacts in the same order, so bitwise the same state (springs included, via positions).
+def test_pair_kernel_walks_agree_bitwise(device):
+    # particle_forces walks the neighbour slots once (contact law where a slot touches),
+    # twice (overlap test, then the law for the touching slots from a bit mask), or reads the
+    # masks pair_touch_masks made in a kernel of its own (pair_split): the same contacts in the
+    # same order, so bitwise the same state (springs included, via positions). Both-sides
+    # evaluation throughout: pair_once (the CPU default) has its own walk.
     from util import beads_on_turntable
 
-    one = beads_on_turntable(device, pair_two_pass=False)
-    two = beads_on_turntable(device, pair_two_pass=True)
-    one.run(1500)
-    two.run(1500)
+    one = beads_on_turntable(device, pair_once=False, pair_two_pass=False)
+    two = beads_on_turntable(device, pair_once=False, pair_two_pass=True)
+    split = beads_on_turntable(device, pair_once=False, pair_split=True)
+    for sim in (one, two, split):
+        sim.run(1500)
     assert one.diagnostics()["contacts_particle"] > 100
-    assert one.rebuilds == two.rebuilds > 1
-    np.testing.assert_array_equal(one.positions(), two.positions())
-    np.testing.assert_array_equal(one.forces(), two.forces())
-    np.testing.assert_array_equal(one.get_state()["pair_spring"], two.get_state()["pair_spring"])
+    assert one.rebuilds == two.rebuilds == split.rebuilds > 1
+    for other in (two, split):
+        np.testing.assert_array_equal(other.positions(), one.positions())
+        np.testing.assert_array_equal(other.forces(), one.forces())
+        np.testing.assert_array_equal(other.get_state()["pair_spring"], one.get_state()["pair_spring"])
+    # switched off mid-run (and on again) it goes on bitwise too: the masks are remade each step
+    split.set_pair_split(False)
+    one.run(200)
+    split.run(100)
+    split.set_pair_split(True)
+    split.run(100)
+    np.testing.assert_array_equal(split.positions(), one.positions())
+    with pytest.raises(wd.ConfigError, match="max_neighbors = 65: pair_split allows at most 64"):
+        beads_on_turntable(device, pair_split=True, max_neighbors=65)
 
 
 def test_pair_once_equals_both_sides(device):

@@ -77,6 +77,13 @@ class SimulationConfig:
         -24 %), off on CUDA, where it is slower (H100, 350k beads: a step 372 us against
         269 us: a warp waits for its slowest lane, and the records cost scattered writes); when on, `Simulation.set_pair_once` can switch it
         off and on again.
+    pair_split: make particle_forces' first walk (the overlap test of every neighbour slot) a
+        kernel of its own with few registers (`pair_touch_masks`, 48 against 80), so that more
+        warps are resident to hide its gathers, and its second walk (the law for the touching
+        slots, from the masks) and the walls another (`particle_forces_masked`): bitwise the
+        same forces, one more launch and 16 B a particle moved. Both-sides evaluation only
+        (pair_once has its own walk). Needs max_neighbors <= 64. Default (None): off (not yet
+        timed on a GPU); `Simulation.set_pair_split` switches it.
     """
 
     skin: float | None = None
@@ -95,6 +102,7 @@ class SimulationConfig:
     mesh_stream: bool | None = None
     pair_two_pass: bool | None = None
     pair_once: bool | None = None
+    pair_split: bool | None = None
 
     def problems(self, d_max: float) -> list[str]:
         p = []
@@ -104,8 +112,9 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
-        if self.pair_once and self.max_neighbors > 64:
-            p.append(f"max_neighbors = {self.max_neighbors!r}: pair_once allows at most 64 (a bit mask per particle); lower it or set pair_once = False")
+        for name in ("pair_once", "pair_split"):
+            if getattr(self, name) and self.max_neighbors > 64:
+                p.append(f"max_neighbors = {self.max_neighbors!r}: {name} allows at most 64 (a bit mask per particle); lower it or set {name} = False")
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
             val = getattr(self, name)
             if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):
@@ -174,6 +183,8 @@ class Contacts:
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
         self.pair_recv = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_out = wp.zeros((Mo, no), dtype=dem.vec8f, device=dev)
+        # pair_split: the slots that touch, one bit each, written each step by pair_touch_masks
+        self.pair_touch = wp.zeros(n if M <= 64 else 1, dtype=wp.uint64, device=dev)
         self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.stash_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
@@ -252,7 +263,9 @@ class Simulation:
         self._record_launches()
         self._graph = None
         self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
+        self._pair_split = False
         self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
+        self.set_pair_split(bool(cfg.pair_split))
         self._pair_once = False
         self.set_pair_once(once)
         # t = 0: mesh pose, first list, and forces without advancing the springs
@@ -353,6 +366,13 @@ class Simulation:
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
                                                 c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv, c.pair_out,
                                                 st.particle_f, st.particle_t, c.wall_contact_force, self.flags, self._rec_off])
+        if cfg.max_neighbors <= 64:  # pair_split
+            rec("ptouch", dem.pair_touch_masks, n, [m.particle_radius, st.particle_x, c.nbr_count, c.nbr_index, c.pair_spring, c.pair_touch])
+            rec("pmasked", dem.particle_forces_masked, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs,
+                                                           m.wall_kind, m.wall_point, m.wall_axis, m.wall_radius, m.wall_material,
+                                                           float(cfg.max_overlap_fraction), self.dt, st.particle_x, st.particle_v, st.particle_w,
+                                                           c.nbr_index, c.pair_touch, c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv,
+                                                           c.pair_out, st.particle_f, st.particle_t, c.wall_contact_force, self.flags, self._rec_off])
         # on the host's demand (wall_forces), never in a step
         rec("wall_sums", dem.sum_wall_forces, n, [m.wall_kind, m.wall_point, m.wall_axis, m.wall_radius, st.particle_x, c.wall_contact_force,
                                                   self.wall_force, self.wall_torque])
@@ -462,9 +482,14 @@ class Simulation:
         main.wait_stream(side)
 
     def _pair_forces(self, launch=None):
-        """particle_forces (or its recording twin `launch`), then with pair_once the partners'
-        share of each pair."""
-        (launch or self._launches["pforces"]).launch()
+        """particle_forces (or its recording twin `launch`; with pair_split and no twin, the
+        touch masks and particle_forces_masked), then with pair_once the partners' share of
+        each pair."""
+        if launch is None and self._pair_split and not self._pair_once:
+            self._launch("ptouch")
+            self._launch("pmasked")
+        else:
+            (launch or self._launches["pforces"]).launch()
         if self._pair_once:
             self._launch("pmirror")
 
@@ -593,6 +618,15 @@ class Simulation:
         for launches in (self._launches, getattr(self, "_rec_launches", {})):
             if "pforces" in launches:
                 launches["pforces"].set_param_by_name("two_pass", self._pair_two_pass)
+        self._graph = None
+
+    def set_pair_split(self, on: bool):
+        """The overlap test in a kernel of its own (pair_touch_masks) and the contact laws in
+        another (particle_forces_masked), or both in particle_forces (SimulationConfig.pair_split;
+        the same forces bitwise; pair_once, when on, has its own walk). Re-captures."""
+        if on and "ptouch" not in self._launches:
+            raise ConfigError([f"pair_split: max_neighbors = {self.config.max_neighbors}: it allows at most 64 (a bit mask per particle)"])
+        self._pair_split = bool(on)
         self._graph = None
 
     def set_pair_once(self, on: bool):
