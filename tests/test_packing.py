@@ -97,3 +97,22 @@ def test_history_survives_rebuilds_resorting_and_reload(settled, device, pair_on
     mg = settled.model.particle_mass_host[0] * G
     assert np.max(np.abs(a.forces() - b.forces())) < 1e-2 * mg
     assert np.max(np.abs(a.positions() - b.positions())) < 1e-8
+
+
+def test_exact_state_from_before_the_wall_force_array_continues_bitwise(settled, device):
+    # A checkpoint written before contacts.wall_contact_force existed (the seventh session)
+    # lacks it; it does not feed the next step, so restoring such a state continues bitwise
+    # as the full one does (conserved: the trajectory itself), and the walls' sums read zero
+    # until the first step.
+    full = settled.exact_state()
+    old = {k: v for k, v in full.items() if k != "contacts.wall_contact_force"}
+    settled.restore_exact_state(old)
+    assert not settled.wall_forces().any()
+    settled.run(50)
+    x_old, f_old, w_old = settled.positions(), settled.forces(), settled.wall_forces()
+    settled.restore_exact_state(full)
+    settled.run(50)
+    np.testing.assert_array_equal(settled.positions(), x_old)
+    np.testing.assert_array_equal(settled.forces(), f_old)
+    np.testing.assert_array_equal(settled.wall_forces(), w_old)
+    settled.restore_exact_state(full)

@@ -754,7 +754,7 @@ class Simulation:
         (contacts.wall_contact_force, for wall_forces), by name."""
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
-        derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out")  # from the list, or rewritten each step
+        derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out", "pair_touch")  # from the list, or rewritten each step
         arrays.update({f"contacts.{k}": v for k, v in vars(c).items()
                        if isinstance(v, wp.array) and not k.startswith(("stash", "scratch")) and k not in derived})
         for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity",
