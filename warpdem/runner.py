@@ -305,7 +305,7 @@ class Runner:
             f, tq = sim.mesh_force_torque(0)
         else:
             f, tq = np.zeros(3), np.zeros(3)
-        wf, wt = sim.wall_forces(), sim.wall_torques()
+        wf, wt = sim.wall_forces_and_torques()
         turns = 0.0
         if self.meta["t_rot0"] is not None:
             turns = float(sim.state.mesh_angle.numpy()[0]) / (2 * math.pi)

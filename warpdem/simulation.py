@@ -898,6 +898,10 @@ class Simulation:
         """(W, 3) torque [N m] about the world origin on each analytic wall, last step."""
         return self._sum_wall_forces()[1]
 
+    def wall_forces_and_torques(self) -> tuple[np.ndarray, np.ndarray]:
+        """`wall_forces()` and `wall_torques()` from one summation."""
+        return self._sum_wall_forces()
+
     def _sum_wall_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """The walls' forces [N] and torques [N m] of the last evaluation, summed now from the
         per-bead wall forces (kept out of the step: its atomics cost ~6 % of a step on the H100)."""
