@@ -865,8 +865,8 @@ def add_wall_forces(
 
 # 80 registers: 3 blocks of 256 threads per multiprocessor, the occupancy of the one-pass
 # kernel of 2026-12-12 (78); uncapped this one takes 90 (2 blocks). Capped, the sm_90 build
-# spills 40 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 32 before the
-# pair_once path). Timed on the H100 (350k beads): capped 217.9 us, uncapped 241.1 us: the
+# spills 32 bytes a thread (nvrtc, warp 1.19; `python bench/registers.py`; 40 with the walls'
+# atomics, until the seventh session). Timed on the H100 (350k beads): capped 217.9 us, uncapped 241.1 us: the
 # occupancy is worth more than the spill (bench/RESULTS.md, seventh session).
 @wp.kernel(cuda_max_registers=80)
 def particle_forces(
@@ -967,6 +967,9 @@ def particle_forces(
                 fsum, tsum = pair_contact(i, base + q, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
                                        x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
 
+    # the walls: add_wall_forces written out, because called as a function here the sm_90
+    # build spills 48 B instead of 32 (bench/registers.py); test_pair_kernel_walks_agree_bitwise
+    # holds this copy and particle_forces_masked's call bitwise equal
     nm = pairs.n_materials
     vi = v[i]
     wi = w[i]
