@@ -197,8 +197,9 @@ def test_reduce_float32_fields(run_file, tmp_path):
                                        rtol=0, atol=1e-9 * np.abs(lam_b).max())
         for k in TIMESERIES:
             assert a["timeseries"][k][()].tobytes() == b["timeseries"][k][()].tobytes(), k
-    results.reduce(red, again)
+    results.reduce(red, again, fields="float64")
     with h5py.File(red) as b, h5py.File(again) as c:
+        assert c.attrs["reduced_fields"] == "float32"  # the values were rounded once
         assert c.attrs["reduced_from"] == "synthetic.h5"
         assert c["snapshots"].attrs["dropped"] == 4
         np.testing.assert_array_equal(c["snapshots"].attrs["dropped_turns"], b["snapshots"].attrs["dropped_turns"])

@@ -123,7 +123,8 @@ def reduce(run_path: str, out_path: str, level: int = 4, fields: str = "float32"
                 snaps.attrs[f"dropped_{a}"] = np.array([src["snapshots"][k].attrs.get(a, -1) for k in keys], dtype=dtype)
         if "reduced_from" not in src.attrs:
             dst.attrs["reduced_from"] = os.path.basename(run_path)
-        dst.attrs["reduced_fields"] = fields
+        # once rounded, always: a float32 file reduced again with fields="float64" stays float32
+        dst.attrs["reduced_fields"] = "float32" if fields == "float32" or src.attrs.get("reduced_fields") == "float32" else "float64"
     os.replace(tmp, out_path)
     return {"snapshots_dropped": len(keys), "bytes_in": os.path.getsize(run_path), "bytes_out": os.path.getsize(out_path)}
 
