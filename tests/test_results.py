@@ -296,6 +296,27 @@ def test_series_selection():
     assert results.stiffness_series(rows[:2]) == (pytest.approx(float("nan"), nan_ok=True), [])
 
 
+def test_one_run_per_configuration_and_the_field_reference():
+    """A three-turn run of a configuration that also has a one-turn run replaces it in the
+    series (its stationary window is longer); the fields are drawn from the stiff (E* > 1e6)
+    modulus and pour analysed at the most depths, not merely the stiffest."""
+    def row(E, h, turns=1, pour="frictional", name=None):
+        return {"name": name or f"{E:g}_{h:g}_{turns}", "E": E, "E_star": E / 36.8, "depth_requested_over_L": h,
+                "h_over_L": h + 0.1, "turns": turns, "pour": pour}
+
+    rows = [row(5e7, 1.0), row(5e7, 3.9), row(5e7, 2.0), row(5e7, 3.9, turns=3), row(1.5e8, 3.9), row(5e6, 1.0), row(5e6, 2.0),
+            row(5e6, 3.9), row(5e6, 4.5)]
+    assert [r["name"] for r in results.distinct_runs(rows)] == [r["name"] for i, r in enumerate(rows) if i != 1]
+    (s,) = [v for k, v in results.depth_series(rows).items() if k == 5e7]
+    assert [r["turns"] for r in s] == [1, 1, 3]
+    h, rs = results.stiffness_series(rows)
+    assert h == 3.9 and [(r["E"], r["turns"]) for r in rs] == [(5e6, 1), (5e7, 3), (1.5e8, 1)]
+    # 5 MPa has the most depths (4) but E* = 1.4e5; of the stiff ones 50 MPa has 3, 150 MPa 1
+    assert results.field_reference(rows)["name"] == "5e+07_3.9_3"
+    # without a stiff row, every row competes
+    assert results.field_reference([row(5e6, 1.0), row(5e6, 2.0), row(1e7, 3.9)])["name"] == "5e+06_2_1"
+
+
 def test_axis_profile_cut_and_ellipses(run_file, tmp_path):
     path = _with_known_stress(run_file["path"], str(tmp_path / "known.h5"))
     r = run_file["scn"]

@@ -272,12 +272,31 @@ def _key(x, digits=3):
     return float(f"{x:.{digits}g}")
 
 
+def _config(r) -> tuple:
+    return (_key(r["E"]), r.get("pour", ""), round(r["depth_requested_over_L"], 2))
+
+
+def distinct_runs(rows) -> list[dict]:
+    """The rows with one run per configuration (modulus, pour, requested depth): where several
+    runs share one (e.g. a one-turn and a three-turn run of the same bed), the one with the
+    most turns (row key `turns`; ties: the first given), whose stationary window is the
+    longest. Order kept."""
+    best = {}
+    for i, r in enumerate(rows):
+        k = _config(r)
+        if k not in best or r.get("turns", 0) > rows[best[k]].get("turns", 0):
+            best[k] = i
+    keep = set(best.values())
+    return [r for i, r in enumerate(rows) if i in keep]
+
+
 def depth_series(rows, min_points: int = 2, by_pour: bool = False) -> dict:
     """{E [Pa]: rows sorted by measured h/L} for every Young's modulus run at `min_points` or
-    more requested depths (Figs. 2 and 4); by_pour: {(E, pour): rows}, one series per pour
-    (row key `pour`), so that dense and loose beds of one modulus are not mixed."""
+    more requested depths (Figs. 2 and 4), one run per depth (`distinct_runs`: the longest);
+    by_pour: {(E, pour): rows}, one series per pour (row key `pour`), so that dense and loose
+    beds of one modulus are not mixed."""
     by_e = {}
-    for r in rows:
+    for r in distinct_runs(rows):
         by_e.setdefault((_key(r["E"]), r.get("pour", "")) if by_pour else _key(r["E"]), []).append(r)
     out = {}
     for e, rs in sorted(by_e.items()):
@@ -290,9 +309,9 @@ def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[
     """(requested h/L, rows sorted by E) for the requested depth holding the most Young's moduli
     (at least `min_points`; ties: the deepest), as in Fig. 3 (h/L = 3.7); (nan, []) if none.
     by_pour: the rows of one pour only (the (depth, pour) holding the most moduli; ties: the
-    deepest, then the frictionless pour)."""
+    deepest, then the frictionless pour). One run per modulus (`distinct_runs`: the longest)."""
     by_h = {}
-    for r in rows:
+    for r in distinct_runs(rows):
         hl = round(r["depth_requested_over_L"], 2)
         by_h.setdefault((hl, r.get("pour", "")) if by_pour else (hl, ""), []).append(r)
     best = None
@@ -305,18 +324,25 @@ def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[
 
 
 def field_reference(rows) -> dict:
-    """The run Figs. 5-7 draw, among drag_table rows of analysed files (the paper: its stiffest
-    beads, h/L = 3.9): the stiffest modulus; of its pours, the one with the most runs (Fig. 6
-    compares depths; ties: the one with the deepest run); of those, the deepest."""
+    """The run Figs. 5-7 draw, among drag_table rows of analysed files (the paper: stiff beads,
+    E* > 1e6, at h/L = 3.9, and Fig. 6 compares depths): among the rows with E* > 1e6 (all rows
+    if none, or if the rows carry no E_star), the (modulus, pour) analysed at the most
+    requested depths (ties: the stiffer modulus, then the pour with the deeper run); of its
+    runs, the deepest requested depth, and of those the longest (most turns)."""
     if not rows:
         raise ConfigError(["field_reference: no rows (no analysed file)"])
-    e_max = max(_key(r["E"]) for r in rows)
-    by_pour = {}
-    for r in rows:
-        if _key(r["E"]) == e_max:
-            by_pour.setdefault(r.get("pour", ""), []).append(r)
-    rs = max(by_pour.values(), key=lambda rs: (len(rs), max(r["h_over_L"] for r in rs)))
-    return max(rs, key=lambda r: r["h_over_L"])
+    stiff = [r for r in rows if r.get("E_star", float("inf")) > 1e6] or list(rows)
+    groups = {}
+    for r in stiff:
+        groups.setdefault((_key(r["E"]), r.get("pour", "")), []).append(r)
+
+    def rank(item):
+        (e, _), rs = item
+        return (len({_config(r)[2] for r in rs}), e, max(r["h_over_L"] for r in rs))
+
+    _, rs = max(groups.items(), key=rank)
+    deepest = max(_config(r)[2] for r in rs)
+    return max((r for r in rs if _config(r)[2] == deepest), key=lambda r: (r.get("turns", 0), r["h_over_L"]))
 
 
 # ---------------------------------------------------------------------------------- fields

@@ -82,8 +82,9 @@ class SimulationConfig:
         warps are resident to hide its gathers, and its second walk (the law for the touching
         slots, from the masks) and the walls another (`particle_forces_masked`): bitwise the
         same forces, one more launch and 16 B a particle moved. Both-sides evaluation only
-        (pair_once has its own walk). Needs max_neighbors <= 64. Default (None): off (not yet
-        timed on a GPU); `Simulation.set_pair_split` switches it.
+        (pair_once has its own walk). Needs max_neighbors <= 64. Default (None): off: on the
+        H100 at 350k beads it is slower (263.7 against 256.8 us a step, the two kernels 218.5
+        against the one's 200.5 us); `Simulation.set_pair_split` switches it.
     """
 
     skin: float | None = None
