@@ -122,7 +122,7 @@ def kernel_split(sim, reps):
     saved = sim.exact_state()
     groups = {
         "integration": ["clock", "vertices", "end_begin"],  # a step inside a block (Simulation._block)
-        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else (["ptouch", "pmasked"] if sim._pair_split else ["pforces"]),
+        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else (["pslots", "pslotsum"] if sim._pair_slots else ["pforces"]),
         "mesh contacts": ["mforces"],
     }
     out = {}
@@ -144,15 +144,18 @@ def kernel_split(sim, reps):
 
 def bytes_per_bead_step(sim):
     """Bytes a step must move per bead: every per-bead array each kernel reads or writes once,
-    plus the neighbour slots in use (index + spring read and written), the wall springs and
-    the per-bead wall forces (written); neighbours' positions and velocities are assumed to
-    come from cache."""
+    plus the neighbour slots in use (index + spring read and written; with pair_slots also the
+    slot buffers), the wall springs and the per-bead wall forces (written); neighbours'
+    positions and velocities are assumed to come from cache."""
     nbr = float(sim.contacts.nbr_count.numpy().mean())
     walls = sim.model.wall_count
     # one pass of integrate_end_begin: inv m, inv I; f t f_ext; near flag; x v w in + out; x_at_build
     integrate = (4 + 4) + 3 * 12 + 4 + (24 + 12 + 12) * 2 + 24
     pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * (24 + 12) + 12 + 12  # radius mat id inv m; x v w; count; wall springs, wall forces; f t
     pairs = nbr * (4 + 24)  # neighbour index; spring in + out
+    if sim._pair_slots and not sim._pair_once:  # each slot's touch flag, each touching slot's force and torque: written, then read
+        touching = 2 * sim.diagnostics()["contacts_particle"] / sim.model.particle_count
+        pairs += nbr * 2 + touching * 2 * 24
     return integrate + pforces + pairs, nbr
 
 
@@ -222,16 +225,16 @@ def main():
     ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
     ap.add_argument("--pair-passes", default="both",
-                    help="particle_forces walking the neighbour slots once (1), twice (2), or after the overlap test in its own kernel "
-                         "(split: SimulationConfig.pair_split); a comma list, one row each; both = 1,2")
+                    help="particle_forces walking the neighbour slots once (1), twice (2), or one thread per slot "
+                         "(slots: SimulationConfig.pair_slots); a comma list, one row each; both = 1,2")
     ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
                     help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
     ap.add_argument("--pair-once", choices=("on", "off", "both"), default="both",
                     help="each particle pair evaluated once (SimulationConfig.pair_once) or by both partners (both: one row each)")
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
-    if args.pair_passes != "both" and not set(args.pair_passes.split(",")) <= {"1", "2", "split"}:
-        ap.error(f"--pair-passes {args.pair_passes!r}: a comma list of 1, 2, split (or both)")
+    if args.pair_passes != "both" and not set(args.pair_passes.split(",")) <= {"1", "2", "slots"}:
+        ap.error(f"--pair-passes {args.pair_passes!r}: a comma list of 1, 2, slots (or both)")
     wp.config.quiet = True
     wp.init()
     dev = wp.get_device(args.device)
@@ -263,7 +266,7 @@ def main():
                                         for p in (passes if o == "off" else ("2",))]:  # pair_once has its own walk
                 run.sim.set_mesh_stream(stream == "on")
                 run.sim.set_pair_two_pass(npass == "2")
-                run.sim.set_pair_split(npass == "split")
+                run.sim.set_pair_slots(npass == "slots")
                 run.sim.set_pair_once(once == "on")
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
@@ -271,7 +274,7 @@ def main():
                     print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, once {once}, {npass} pass(es)] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
-                rows[-1]["pair_passes"] = (npass if npass == "split" else int(npass)) if once == "off" else "-"
+                rows[-1]["pair_passes"] = (npass if npass == "slots" else int(npass)) if once == "off" else "-"
                 rows[-1]["pair_once"] = once
             if args.json:
                 with open(args.json, "w") as fh:

@@ -770,40 +770,69 @@ def pair_contact(
         if rec.enabled != 0:
             record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], force, d, flags)
         return fsum + force, tsum - ca * nxft
+    # one force vector added once: fsum + force, not (fsum + n fn) + ft, so that the force of one
+    # slot stored alone (pair_slot_forces) and summed later gives bitwise the same fsum
+    force = n * fn + ft
     if a == i:
         if rec.enabled != 0:
-            record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], n * fn + ft, d, flags)
-        return fsum + n * fn + ft, tsum - ca * nxft
-    return fsum - n * fn - ft, tsum - cb * nxft
+            record_contact(rec, CONTACT_PARTICLE, pid_i, particle_id[b], force, d, flags)
+        return fsum + force, tsum - ca * nxft
+    return fsum - force, tsum - cb * nxft
 
 
-@wp.kernel
-def pair_touch_masks(
+# 48 registers (sm_90, bench/registers.py): 5 blocks of 256 a multiprocessor (40 warps), with
+# an 8 B spill; uncapped 54 registers, no spill, 4 blocks. Not yet timed on a GPU.
+@wp.kernel(cuda_max_registers=48)
+def pair_slot_forces(
     # model
     radius: wp.array(dtype=float),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    pairs: PairMaterial,
+    max_overlap_fraction: float,
+    dt: wp.array(dtype=wp.float64),
     # state in
     x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=wp.vec3),
+    w: wp.array(dtype=wp.vec3),
     nbr_count: wp.array(dtype=wp.int32),
     nbr_index: wp.array2d(dtype=wp.int32),
-    # out
+    pair_mirror: wp.array2d(dtype=wp.int32),
+    # state in/out
     pair_spring: wp.array2d(dtype=wp.vec3),
-    pair_touch: wp.array(dtype=wp.uint64),
+    # out
+    pair_recv: wp.array(dtype=wp.uint64),
+    pair_out: wp.array2d(dtype=vec8f),
+    slot_force: wp.array2d(dtype=wp.vec3),
+    slot_torque: wp.array2d(dtype=wp.vec3),
+    slot_touch: wp.array2d(dtype=wp.int8),
+    flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
 ):
-    """SimulationConfig.pair_split: the first walk of particle_forces as a kernel of its own.
-    Bit s of pair_touch[i] is set where the neighbour in slot s overlaps particle i; the springs
-    of the other slots are cleared. Few registers (48 for sm_90, no spill: 40 warps resident
-    a multiprocessor, against 24 for particle_forces' 80; capped at 40 it spills 24 B, at 32
-    72 B), so more of the neighbours' position gathers are in flight. Needs at most 64 slots."""
-    i = wp.tid()
-    xi = x[i]
+    """SimulationConfig.pair_slots: one thread per neighbour slot (launch dim (max_neighbors,
+    particles); slot-major, so a warp holds one slot of 32 consecutive particles). The slot's
+    overlap test, then, where it touches, `pair_contact` alone: its force [N] and torque [N m]
+    on particle i go to slot_force / slot_torque[s, i] and slot_touch[s, i] = 1 (else 0, and
+    the spring is cleared); `particle_forces_slots` sums them in slot order. One contact per
+    thread instead of a serial walk over ~9 slots: more independent gathers in flight.
+    (pair_mirror, pair_recv, pair_out: pair_contact's pair_once arguments, unused; rec is
+    disabled: record_step uses particle_forces.)"""
+    s, i = wp.tid()
+    if s >= nbr_count[i]:
+        return
     ri = radius[i]
-    touch = wp.uint64(0)
-    for s in range(nbr_count[i]):
-        if pair_touches(xi, ri, nbr_index[s, i], x, radius):
-            touch = touch | (wp.uint64(1) << wp.uint64(s))
-        else:
-            pair_spring[s, i] = wp.vec3(0.0)
-    pair_touch[i] = touch
+    if pair_touches(x[i], ri, nbr_index[s, i], x, radius):
+        # from zero: 0 + force is force, and 0 - t is -t, so the later sum is particle_forces' (bitwise
+        # on the CPU; on CUDA nvcc may fuse particle_forces' torque multiply-subtract, not this one)
+        fs, ts = pair_contact(i, s, particle_id[i], radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, float(dt[0]),
+                              x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, wp.vec3(0.0), wp.vec3(0.0))
+        slot_force[s, i] = fs
+        slot_torque[s, i] = ts
+        slot_touch[s, i] = wp.int8(1)
+    else:
+        pair_spring[s, i] = wp.vec3(0.0)
+        slot_touch[s, i] = wp.int8(0)
 
 
 @wp.func
@@ -918,8 +947,9 @@ def particle_forces(
     slots only, taken in slot order from a bit mask. About half the slots touch, at different
     slot numbers in neighbouring threads, so in one walk a warp runs the law with most of its
     threads idle (Nsight Compute on the H100: 14.3 of 32 active); in two, the k-th contact of
-    every thread runs together. Both give bitwise the same result (and so does
-    `particle_forces_masked`); two_pass is uniform over the launch, so the branch costs nothing.
+    every thread runs together. Both give bitwise the same result (and so do
+    `pair_slot_forces` + `particle_forces_slots` on the CPU); two_pass is uniform over the launch, so the
+    branch costs nothing.
 
     once = 1 (SimulationConfig.pair_once): each pair is evaluated by its lower-id particle
     only (the slots not flagged in pair_side), which adds its force and leaves it in the
@@ -969,7 +999,7 @@ def particle_forces(
 
     # the walls: add_wall_forces written out, because called as a function here the sm_90
     # build spills 48 B instead of 32 (bench/registers.py); test_pair_kernel_walks_agree_bitwise
-    # holds this copy and particle_forces_masked's call bitwise equal
+    # holds this copy and particle_forces_slots' call bitwise equal
     nm = pairs.n_materials
     vi = v[i]
     wi = w[i]
@@ -1000,8 +1030,9 @@ def particle_forces(
     torque[i] = tsum
 
 
+# 80 registers, no spill: 3 blocks of 256 (uncapped 84: 2 blocks; at 64 it spills 56 B)
 @wp.kernel(cuda_max_registers=80)
-def particle_forces_masked(
+def particle_forces_slots(
     # model
     radius: wp.array(dtype=float),
     inv_mass: wp.array(dtype=float),
@@ -1019,37 +1050,32 @@ def particle_forces_masked(
     x: wp.array(dtype=wp.vec3d),
     v: wp.array(dtype=wp.vec3),
     w: wp.array(dtype=wp.vec3),
-    nbr_index: wp.array2d(dtype=wp.int32),
-    pair_touch: wp.array(dtype=wp.uint64),
-    pair_mirror: wp.array2d(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    slot_force: wp.array2d(dtype=wp.vec3),
+    slot_torque: wp.array2d(dtype=wp.vec3),
+    slot_touch: wp.array2d(dtype=wp.int8),
     # state in/out
-    pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
     # out
-    pair_recv: wp.array(dtype=wp.uint64),
-    pair_out: wp.array2d(dtype=vec8f),
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
     wall_contact_force: wp.array2d(dtype=wp.vec3),
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
 ):
-    """SimulationConfig.pair_split: particle_forces' second walk alone, the contact law for the
-    slots `pair_touch_masks` found touching, in slot order, then the walls: bitwise the same
-    forces as particle_forces with both-sides evaluation, without the overlap walk's code and
-    registers. (pair_mirror, pair_recv, pair_out: pair_contact's pair_once arguments, unused.)"""
+    """SimulationConfig.pair_slots: one thread per particle sums the forces and torques
+    `pair_slot_forces` left in its touching slots, in slot order, then adds the walls: the same
+    f and torque as particle_forces with both-sides evaluation (bitwise on the CPU, to float32
+    rounding on CUDA)."""
     i = wp.tid()
-    h = float(dt[0])
-    pid_i = particle_id[i]
     fsum = wp.vec3(0.0)
     tsum = wp.vec3(0.0)
-    touch = pair_touch[i]
-    for _t in range(wp.bit_count(touch)):
-        s, touch = pop_lowest_bit(touch)
-        fsum, tsum = pair_contact(i, s, pid_i, radius, inv_mass, material, particle_id, pairs, max_overlap_fraction, h,
-                                  x, v, w, nbr_index, pair_spring, flags, rec, 0, pair_mirror, pair_recv, pair_out, fsum, tsum)
-    fsum, tsum = add_wall_forces(i, pid_i, x[i], radius[i], inv_mass, material, pairs, wall_kind, wall_point, wall_axis, wall_radius,
-                                 wall_material, max_overlap_fraction, h, v, w, wall_spring, wall_contact_force, flags, rec, fsum, tsum)
+    for s in range(nbr_count[i]):
+        if slot_touch[s, i] != wp.int8(0):
+            fsum = fsum + slot_force[s, i]
+            tsum = tsum + slot_torque[s, i]
+    fsum, tsum = add_wall_forces(i, particle_id[i], x[i], radius[i], inv_mass, material, pairs, wall_kind, wall_point, wall_axis, wall_radius,
+                                 wall_material, max_overlap_fraction, float(dt[0]), v, w, wall_spring, wall_contact_force, flags, rec, fsum, tsum)
     f[i] = fsum
     torque[i] = tsum
 

@@ -118,16 +118,32 @@ def test_pair_once_graph_equals_eager():
     np.testing.assert_allclose(once, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())
 
 
-def test_pair_split_graph_equals_two_pass_eager():
-    # pair_split on CUDA: pair_touch_masks then particle_forces reading its masks, captured with
-    # the mesh stream, bitwise equal to the two-walk kernel's eager steps (the same contacts in
-    # the same order; tests/test_mesh_contacts.py::test_pair_kernel_walks_agree_bitwise on the CPU)
+def test_pair_slots_graph_equals_eager_and_two_walks():
+    # pair_slots on CUDA: pair_slot_forces (one thread per slot) then particle_forces_slots,
+    # captured with the mesh stream, bitwise equal to the same eager steps (no float atomics).
+    # Against particle_forces' two walks from the same state (bitwise on the CPU,
+    # tests/test_mesh_contacts.py::test_pair_kernel_walks_agree_bitwise): nvcc may fuse the
+    # torque's multiply and subtraction inside particle_forces but not across the two slot
+    # kernels, one float32 rounding per term, so the forces agree to float32 summation rounding
+    # (k <= 12 terms: |error| <= k eps_32 max|f|, within 1e-6 max|f|) and the springs, computed
+    # by the same function from the same inputs, to 1e-6 of their largest.
     from util import beads_on_turntable
 
-    two = beads_on_turntable("cuda:0", pair_two_pass=True, mesh_stream=False, use_graph=False)
-    split = beads_on_turntable("cuda:0", pair_split=True, mesh_stream=True, use_graph=True)
-    two.run(1500)
-    split.run(1500)
-    assert split.rebuilds == two.rebuilds > 1
-    np.testing.assert_array_equal(split.positions(), two.positions())
-    np.testing.assert_array_equal(split.forces(), two.forces())
+    eager = beads_on_turntable("cuda:0", pair_slots=True, mesh_stream=False, use_graph=False)
+    graph = beads_on_turntable("cuda:0", pair_slots=True, mesh_stream=True, use_graph=True)
+    eager.run(1500)
+    graph.run(1500)
+    assert graph.rebuilds == eager.rebuilds > 1
+    np.testing.assert_array_equal(graph.positions(), eager.positions())
+    np.testing.assert_array_equal(graph.forces(), eager.forces())
+    saved = eager.exact_state()
+    eager.run(1)
+    slots, slot_springs = eager.forces(), eager.get_state()["pair_spring"]
+    eager.set_pair_slots(False)
+    eager.set_pair_two_pass(True)
+    eager.restore_exact_state(saved)
+    eager.run(1)
+    assert eager.diagnostics()["contacts_particle"] > 100
+    np.testing.assert_allclose(slots, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())
+    springs = eager.get_state()["pair_spring"]
+    np.testing.assert_allclose(slot_springs, springs, rtol=0, atol=1e-6 * np.abs(springs).max())

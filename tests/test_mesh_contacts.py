@@ -589,33 +589,40 @@ def test_fused_half_kicks_equal_single_steps(device):
 
 
 def test_pair_kernel_walks_agree_bitwise(device):
-    # particle_forces walks the neighbour slots once (contact law where a slot touches),
-    # twice (overlap test, then the law for the touching slots from a bit mask), or reads the
-    # masks pair_touch_masks made in a kernel of its own (pair_split): the same contacts in the
-    # same order, so bitwise the same state (springs included, via positions). Both-sides
-    # evaluation throughout: pair_once (the CPU default) has its own walk.
+    # particle_forces walks the neighbour slots once (contact law where a slot touches) or
+    # twice (overlap test, then the law for the touching slots from a bit mask), or one thread
+    # per slot evaluates it and a second kernel sums the slots (pair_slots): the same contacts,
+    # the same contact law and the same sums in the same order, so bitwise the same state
+    # (springs included, via positions) on the CPU. (On CUDA the compiler may fuse a multiply
+    # and the torque sum in particle_forces and not in pair_slot_forces: tests/test_cuda.py.)
+    # Both-sides evaluation throughout: pair_once (the CPU default) has its own walk.
     from util import beads_on_turntable
 
     one = beads_on_turntable(device, pair_once=False, pair_two_pass=False)
     two = beads_on_turntable(device, pair_once=False, pair_two_pass=True)
-    split = beads_on_turntable(device, pair_once=False, pair_split=True)
-    for sim in (one, two, split):
+    slots = beads_on_turntable(device, pair_once=False, pair_slots=True)
+    for sim in (one, two, slots):
         sim.run(1500)
     assert one.diagnostics()["contacts_particle"] > 100
-    assert one.rebuilds == two.rebuilds == split.rebuilds > 1
-    for other in (two, split):
+    assert one.rebuilds == two.rebuilds == slots.rebuilds > 1
+    for other in (two, slots):
         np.testing.assert_array_equal(other.positions(), one.positions())
         np.testing.assert_array_equal(other.forces(), one.forces())
         np.testing.assert_array_equal(other.get_state()["pair_spring"], one.get_state()["pair_spring"])
-    # switched off mid-run (and on again) it goes on bitwise too: the masks are remade each step
-    split.set_pair_split(False)
+    # switched off mid-run (and on again) it goes on bitwise too: the slot buffers are remade each step
+    slots.set_pair_slots(False)
     one.run(200)
-    split.run(100)
-    split.set_pair_split(True)
-    split.run(100)
-    np.testing.assert_array_equal(split.positions(), one.positions())
-    with pytest.raises(wd.ConfigError, match="max_neighbors = 65: pair_split allows at most 64"):
-        beads_on_turntable(device, pair_split=True, max_neighbors=65)
+    slots.run(100)
+    slots.set_pair_slots(True)
+    slots.run(100)
+    np.testing.assert_array_equal(slots.positions(), one.positions())
+    # and a simulation built without it allocates the buffers when first switched on
+    late = beads_on_turntable(device, pair_once=False, pair_two_pass=False)
+    late.run(1500)
+    late.set_pair_slots(True)
+    late.run(200)
+    np.testing.assert_array_equal(late.positions(), one.positions())
+    np.testing.assert_array_equal(late.get_state()["pair_spring"], one.get_state()["pair_spring"])
 
 
 def test_pair_once_equals_both_sides(device):

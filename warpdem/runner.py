@@ -174,7 +174,7 @@ class Runner:
         cfg = SimulationConfig(skin=eng["skin"] or 0.2 * self.d, max_neighbors=eng["max_neighbors"], max_mesh_candidates=eng["max_mesh_candidates"],
                                max_mesh_contacts=eng["max_mesh_contacts"], max_overlap_fraction=eng["max_overlap_fraction"],
                                domain=domain, check_every=self.block, pair_once=eng["pair_once"],
-                               pair_split=eng["pair_split"])
+                               pair_slots=eng["pair_slots"])
         self.with_mesh = with_mesh
         self.domain = domain
         self._scale_materials(self._stage_softness())

@@ -118,7 +118,7 @@ SCHEMA = {
         "max_overlap_fraction": Key(float, 0.1, 0.0, 0.5, lo_open=True, doc="stop when an overlap exceeds this fraction of d"),
         "check_every": Key(int, 100, 1, 10**6, unit="steps", doc="steps per captured graph between host checks"),
         "pair_once": Key(bool, None, nullable=True, doc="each bead pair evaluated once, by its lower-id bead (SimulationConfig.pair_once; max_neighbors <= 64; default: on on the CPU, off on CUDA)"),
-        "pair_split": Key(bool, None, nullable=True, doc="the overlap test of the neighbour slots in a kernel of its own (SimulationConfig.pair_split; max_neighbors <= 64; default: off)"),
+        "pair_slots": Key(bool, None, nullable=True, doc="one thread per neighbour slot for the particle contacts (SimulationConfig.pair_slots; default: off)"),
     },
 }
 

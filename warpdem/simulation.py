@@ -77,14 +77,16 @@ class SimulationConfig:
         -24 %), off on CUDA, where it is slower (H100, 350k beads: a step 372 us against
         269 us: a warp waits for its slowest lane, and the records cost scattered writes); when on, `Simulation.set_pair_once` can switch it
         off and on again.
-    pair_split: make particle_forces' first walk (the overlap test of every neighbour slot) a
-        kernel of its own with few registers (`pair_touch_masks`, 48 against 80), so that more
-        warps are resident to hide its gathers, and its second walk (the law for the touching
-        slots, from the masks) and the walls another (`particle_forces_masked`): bitwise the
-        same forces, one more launch and 16 B a particle moved. Both-sides evaluation only
-        (pair_once has its own walk). Needs max_neighbors <= 64. Default (None): off: on the
-        H100 at 350k beads it is slower (263.7 against 256.8 us a step, the two kernels 218.5
-        against the one's 200.5 us); `Simulation.set_pair_split` switches it.
+    pair_slots: one thread per neighbour slot instead of one per particle: `pair_slot_forces`
+        (launch dim max_neighbors x particles) evaluates each touching slot's contact alone and
+        stores its force and torque, then `particle_forces_slots` sums each particle's slots in
+        slot order and adds the walls. The same forces as particle_forces (bitwise on the CPU;
+        on CUDA to float32 rounding, where the compiler fuses a multiply-add differently),
+        24 B + 1 B more memory per particle and slot (allocated when first switched on).
+        Both-sides evaluation only (pair_once has its own walk). Default (None): off (not yet
+        timed on a GPU); `Simulation.set_pair_slots` switches it. (It replaces pair_split,
+        the overlap walk in a kernel of its own, which the H100 measured slower: 263.7
+        against 256.8 us a step at 350k beads, bench/RESULTS.md.)
     """
 
     skin: float | None = None
@@ -103,7 +105,7 @@ class SimulationConfig:
     mesh_stream: bool | None = None
     pair_two_pass: bool | None = None
     pair_once: bool | None = None
-    pair_split: bool | None = None
+    pair_slots: bool | None = None
 
     def problems(self, d_max: float) -> list[str]:
         p = []
@@ -113,7 +115,7 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
-        for name in ("pair_once", "pair_split"):
+        for name in ("pair_once",):
             if getattr(self, name) and self.max_neighbors > 64:
                 p.append(f"max_neighbors = {self.max_neighbors!r}: {name} allows at most 64 (a bit mask per particle); lower it or set {name} = False")
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
@@ -184,8 +186,9 @@ class Contacts:
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
         self.pair_recv = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_out = wp.zeros((Mo, no), dtype=dem.vec8f, device=dev)
-        # pair_split: the slots that touch, one bit each, written each step by pair_touch_masks
-        self.pair_touch = wp.zeros(n if M <= 64 else 1, dtype=wp.uint64, device=dev)
+        # pair_slots: each slot's force [N], torque [N m] and touch flag, written and read within
+        # one evaluation (so never permuted); allocated by Simulation.set_pair_slots
+        self.slot_force = self.slot_torque = self.slot_touch = None
         self.stash_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.stash_partner = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.stash_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
@@ -264,9 +267,9 @@ class Simulation:
         self._record_launches()
         self._graph = None
         self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
-        self._pair_split = False
+        self._pair_slots = False
         self.set_pair_two_pass(dev.is_cuda if cfg.pair_two_pass is None else cfg.pair_two_pass)
-        self.set_pair_split(bool(cfg.pair_split))
+        self.set_pair_slots(bool(cfg.pair_slots))
         self._pair_once = False
         self.set_pair_once(once)
         # t = 0: mesh pose, first list, and forces without advancing the springs
@@ -367,13 +370,6 @@ class Simulation:
                                                 st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_side,
                                                 c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv, c.pair_out,
                                                 st.particle_f, st.particle_t, c.wall_contact_force, self.flags, self._rec_off])
-        if cfg.max_neighbors <= 64:  # pair_split
-            rec("ptouch", dem.pair_touch_masks, n, [m.particle_radius, st.particle_x, c.nbr_count, c.nbr_index, c.pair_spring, c.pair_touch])
-            rec("pmasked", dem.particle_forces_masked, n, [m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs,
-                                                           m.wall_kind, m.wall_point, m.wall_axis, m.wall_radius, m.wall_material,
-                                                           float(cfg.max_overlap_fraction), self.dt, st.particle_x, st.particle_v, st.particle_w,
-                                                           c.nbr_index, c.pair_touch, c.pair_mirror, c.pair_spring, c.wall_spring, c.pair_recv,
-                                                           c.pair_out, st.particle_f, st.particle_t, c.wall_contact_force, self.flags, self._rec_off])
         # on the host's demand (wall_forces), never in a step
         rec("wall_sums", dem.sum_wall_forces, n, [m.wall_kind, m.wall_point, m.wall_axis, m.wall_radius, st.particle_x, c.wall_contact_force,
                                                   self.wall_force, self.wall_torque])
@@ -483,12 +479,12 @@ class Simulation:
         main.wait_stream(side)
 
     def _pair_forces(self, launch=None):
-        """particle_forces (or its recording twin `launch`; with pair_split and no twin, the
-        touch masks and particle_forces_masked), then with pair_once the partners' share of
+        """particle_forces (or its recording twin `launch`; with pair_slots and no twin,
+        pair_slot_forces and particle_forces_slots), then with pair_once the partners' share of
         each pair."""
-        if launch is None and self._pair_split and not self._pair_once:
-            self._launch("ptouch")
-            self._launch("pmasked")
+        if launch is None and self._pair_slots and not self._pair_once:
+            self._launch("pslots")
+            self._launch("pslotsum")
         else:
             (launch or self._launches["pforces"]).launch()
         if self._pair_once:
@@ -621,14 +617,35 @@ class Simulation:
                 launches["pforces"].set_param_by_name("two_pass", self._pair_two_pass)
         self._graph = None
 
-    def set_pair_split(self, on: bool):
-        """The overlap test in a kernel of its own (pair_touch_masks) and the contact laws in
-        another (particle_forces_masked), or both in particle_forces (SimulationConfig.pair_split;
-        the same forces bitwise; pair_once, when on, has its own walk). Re-captures."""
-        if on and "ptouch" not in self._launches:
-            raise ConfigError([f"pair_split: max_neighbors = {self.config.max_neighbors}: it allows at most 64 (a bit mask per particle)"])
-        self._pair_split = bool(on)
+    def set_pair_slots(self, on: bool):
+        """One thread per neighbour slot (pair_slot_forces, then particle_forces_slots) or one
+        per particle (particle_forces) for the particle contacts (SimulationConfig.pair_slots;
+        the same forces; pair_once, when on, has its own walk). The first switch on allocates
+        the slot buffers (25 B per particle and slot) and records their launches. Re-captures."""
+        c = self.contacts
+        if on and c.slot_force is None:
+            shape = (self.config.max_neighbors, self.model.particle_count)
+            c.slot_force = wp.zeros(shape, dtype=wp.vec3, device=self.device)
+            c.slot_torque = wp.zeros(shape, dtype=wp.vec3, device=self.device)
+            c.slot_touch = wp.zeros(shape, dtype=wp.int8, device=self.device)
+            self._record_slot_launches()
+        self._pair_slots = bool(on)
         self._graph = None
+
+    def _record_slot_launches(self):
+        m, st, c, cfg, n = self.model, self.state, self.contacts, self.config, self.model.particle_count
+        launches = {"pslots": (dem.pair_slot_forces, (cfg.max_neighbors, n), [
+            m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, float(cfg.max_overlap_fraction), self.dt,
+            st.particle_x, st.particle_v, st.particle_w, c.nbr_count, c.nbr_index, c.pair_mirror, c.pair_spring, c.pair_recv, c.pair_out,
+            c.slot_force, c.slot_torque, c.slot_touch, self.flags, self._rec_off]),
+            "pslotsum": (dem.particle_forces_slots, n, [
+                m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, m.wall_kind, m.wall_point, m.wall_axis,
+                m.wall_radius, m.wall_material, float(cfg.max_overlap_fraction), self.dt, st.particle_x, st.particle_v, st.particle_w,
+                c.nbr_count, c.slot_force, c.slot_torque, c.slot_touch, c.wall_spring, st.particle_f, st.particle_t, c.wall_contact_force,
+                self.flags, self._rec_off])}
+        for name, (kernel, dim, inputs) in launches.items():
+            self._launches[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, record_cmd=True)
+            self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
 
     def set_pair_once(self, on: bool):
         """Each particle pair evaluated once, by its lower-id particle, or by both partners
@@ -755,7 +772,7 @@ class Simulation:
         (contacts.wall_contact_force, for wall_forces), by name."""
         st, c, m = self.state, self.contacts, self.model
         arrays = {f"state.{k}": v for k, v in vars(st).items() if isinstance(v, wp.array)}
-        derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out", "pair_touch")  # from the list, or rewritten each step
+        derived = ("pair_side", "pair_mirror", "pair_recv", "pair_out", "slot_force", "slot_torque", "slot_touch")  # from the list, or rewritten each step
         arrays.update({f"contacts.{k}": v for k, v in vars(c).items()
                        if isinstance(v, wp.array) and not k.startswith(("stash", "scratch")) and k not in derived})
         for k in ("particle_radius", "particle_inv_mass", "particle_inv_inertia", "particle_material", "particle_id", "mesh_omega", "mesh_velocity",
