@@ -633,6 +633,8 @@ class Simulation:
         self._graph = None
 
     def _record_slot_launches(self):
+        """pair_slots' two launches, recorded as _record_launches records the others (called
+        once, when set_pair_slots first allocates the slot buffers)."""
         m, st, c, cfg, n = self.model, self.state, self.contacts, self.config, self.model.particle_count
         launches = {"pslots": (dem.pair_slot_forces, (cfg.max_neighbors, n), [
             m.particle_radius, m.particle_inv_mass, m.particle_material, m.particle_id, m.pairs, float(cfg.max_overlap_fraction), self.dt,
