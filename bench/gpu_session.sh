@@ -5,6 +5,7 @@
 #             because the GPU machine's packed warp has no CPU backend)
 #   bench     the stirring benchmark against the naive step, 50k / 350k / 1M beads (issue 5)
 #   oldbench  the same benchmark run from $OLD_TREE (default .devwarp/old, an earlier commit's tree): the baseline, same call
+#             (OLD_BEADS: sizes, default 350000; OLD_ARGS: further stirring.py arguments, e.g. --pair-passes slots)
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
@@ -38,7 +39,7 @@ for part in "$@"; do
       tree=${OLD_TREE:-.devwarp/old}; tag=$(basename "$tree")
       timeout ${BENCH_SECONDS:-300} python3 "$tree/bench/stirring.py" --device cuda:0 --beads ${OLD_BEADS:-350000} \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_$tag.json" --skins ${BENCH_SKINS:-0.2} \
-        2>&1 | tee "$OUT/stirring_$tag.log" | tail -12 ;;
+        ${OLD_ARGS:-} 2>&1 | tee "$OUT/stirring_$tag.log" | tail -12 ;;
     skins)
       timeout ${SKINS_SECONDS:-150} python3 bench/stirring.py --device cuda:0 --beads 350000 --skins 0.2,0.1,0.05 \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_skins.json" 2>&1 | tee "$OUT/stirring_skins.log" | tail -12 ;;
