@@ -94,21 +94,29 @@ def test_mesh_stream_equals_serial_forces():
     np.testing.assert_array_equal(forked.forces(), serial.forces())
 
 
+def _graph_equals_eager(**cfg):
+    """The turntable run 1,500 steps eagerly and captured with the mesh stream, under the
+    SimulationConfig settings cfg: bitwise the same positions and forces (no float atomics).
+    Returns the eager simulation."""
+    from util import beads_on_turntable
+
+    eager = beads_on_turntable("cuda:0", mesh_stream=False, use_graph=False, **cfg)
+    graph = beads_on_turntable("cuda:0", mesh_stream=True, use_graph=True, **cfg)
+    eager.run(1500)
+    graph.run(1500)
+    assert graph.rebuilds == eager.rebuilds > 1
+    np.testing.assert_array_equal(graph.positions(), eager.positions())
+    np.testing.assert_array_equal(graph.forces(), eager.forces())
+    return eager
+
+
 def test_pair_once_graph_equals_eager():
     # pair_once on CUDA: particle_forces then add_mirrored_pair_forces, captured with the mesh
     # stream, bitwise equal to the same eager steps (no float atomics: the one atomic is an
     # integer OR, whose result does not depend on the order), and its
     # forces within float32 summation rounding of both-sides evaluation of the same state
     # (tests/test_mesh_contacts.py::test_pair_once_equals_both_sides states the bound).
-    from util import beads_on_turntable
-
-    eager = beads_on_turntable("cuda:0", pair_once=True, mesh_stream=False, use_graph=False)
-    graph = beads_on_turntable("cuda:0", pair_once=True, mesh_stream=True, use_graph=True)
-    eager.run(1500)
-    graph.run(1500)
-    assert graph.rebuilds == eager.rebuilds > 1
-    np.testing.assert_array_equal(graph.positions(), eager.positions())
-    np.testing.assert_array_equal(graph.forces(), eager.forces())
+    eager = _graph_equals_eager(pair_once=True)
     saved = eager.exact_state()
     eager.run(1)
     once = eager.forces()
@@ -127,15 +135,7 @@ def test_pair_slots_graph_equals_eager_and_two_walks():
     # kernels, one float32 rounding per term, so the forces agree to float32 summation rounding
     # (k <= 12 terms: |error| <= k eps_32 max|f|, within 1e-6 max|f|) and the springs, computed
     # by the same function from the same inputs, to 1e-6 of their largest.
-    from util import beads_on_turntable
-
-    eager = beads_on_turntable("cuda:0", pair_slots=True, mesh_stream=False, use_graph=False)
-    graph = beads_on_turntable("cuda:0", pair_slots=True, mesh_stream=True, use_graph=True)
-    eager.run(1500)
-    graph.run(1500)
-    assert graph.rebuilds == eager.rebuilds > 1
-    np.testing.assert_array_equal(graph.positions(), eager.positions())
-    np.testing.assert_array_equal(graph.forces(), eager.forces())
+    eager = _graph_equals_eager(pair_slots=True)
     saved = eager.exact_state()
     eager.run(1)
     slots, slot_springs = eager.forces(), eager.get_state()["pair_spring"]

@@ -115,9 +115,8 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
-        for name in ("pair_once",):
-            if getattr(self, name) and self.max_neighbors > 64:
-                p.append(f"max_neighbors = {self.max_neighbors!r}: {name} allows at most 64 (a bit mask per particle); lower it or set {name} = False")
+        if self.pair_once and self.max_neighbors > 64:
+            p.append(f"max_neighbors = {self.max_neighbors!r}: pair_once allows at most 64 (a bit mask per particle); lower it or set pair_once = False")
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
             val = getattr(self, name)
             if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):
@@ -336,6 +335,13 @@ class Simulation:
         self._scratch = {a.ptr: wp.empty_like(a) for a in self._permuted_1d + self._permuted_2d + self._stash_arrays}
 
     # ------------------------------------------------------------------ launches
+    def _record(self, launches, name, kernel, dim, inputs):
+        """Record one launch into `launches` (none for an empty dimension), keeping its kernel,
+        dimension and inputs for record_step's twins."""
+        if (dim if isinstance(dim, int) else min(dim)) > 0:
+            launches[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, record_cmd=True)
+            self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
+
     def _record_launches(self):
         m, st, c, cfg, dev = self.model, self.state, self.contacts, self.config, self.device
         n = m.particle_count
@@ -345,9 +351,7 @@ class Simulation:
         self._launch_inputs, self._launch_kernels, self._launch_dims = {}, {}, {}
 
         def rec(name, kernel, dim, inputs):
-            if (dim if isinstance(dim, int) else min(dim)) > 0:
-                L[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=dev, record_cmd=True)
-                self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
+            self._record(L, name, kernel, dim, inputs)
 
         rec("clock", dem.advance_clock, 1, [self.dt, st.time, st.step, int(cfg.force_rebuild_every), m.mesh_omega, m.mesh_velocity,
                                             st.mesh_angle, st.mesh_offset, self.mesh_force, self.mesh_torque, self.flags])
@@ -646,8 +650,7 @@ class Simulation:
                 c.nbr_count, c.slot_force, c.slot_torque, c.slot_touch, c.wall_spring, st.particle_f, st.particle_t, c.wall_contact_force,
                 self.flags, self._rec_off])}
         for name, (kernel, dim, inputs) in launches.items():
-            self._launches[name] = wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, record_cmd=True)
-            self._launch_inputs[name], self._launch_kernels[name], self._launch_dims[name] = inputs, kernel, dim
+            self._record(self._launches, name, kernel, dim, inputs)
 
     def set_pair_once(self, on: bool):
         """Each particle pair evaluated once, by its lower-id particle, or by both partners
