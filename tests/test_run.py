@@ -204,6 +204,41 @@ def test_max_wall_pauses_with_a_checkpoint_and_resumes_bitwise(tiny_run, tmp_pat
             np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:n], err_msg=k)
 
 
+class _PauseAtStep(Runner):
+    """Pauses (as --max-wall does) at the first checkpoint chance at or after `pause_step`."""
+
+    def __init__(self, *args, pause_step, **kw):
+        super().__init__(*args, max_wall=1e9, **kw)
+        self.pause_step = pause_step
+
+    def _maybe_checkpoint(self):
+        if self.sim.step_count >= self.pause_step:
+            self.stop_at = 0.0  # the budget is spent now
+        super()._maybe_checkpoint()
+
+
+def test_pause_on_a_settle_check_step_resumes_bitwise(tiny_run, tmp_path):
+    # A pause lands on a step where the settling loop checks the kinetic energy only now and
+    # then by chance (a CI run paused on the step where the pour's check succeeds and resumed
+    # one check late). Pause exactly there, then a few rows into the next stage: the rows
+    # equal the uninterrupted run's bitwise.
+    with h5py.File(tiny_run["out"]) as a:
+        stage, step = a["timeseries/stage"][:], a["timeseries/step"][:]
+    last_pour = int(np.nonzero(stage == 0)[0][-1])
+    assert stage[last_pour + 1] == 2  # place_cylinder writes no row
+    out = str(tmp_path / "paused.h5")
+    scn = Scenario.from_yaml(str(tiny_run["yaml"]))
+    for resume, at in ((False, step[last_pour]), (True, step[last_pour + 3])):
+        r = _PauseAtStep(scn, out, device="cpu", pause_step=int(at))
+        assert r.run(resume=resume).get("paused")
+        assert r.sim.step_count == at
+    with h5py.File(tiny_run["out"]) as a, h5py.File(out) as b:
+        n = len(b["timeseries/step"])
+        assert n == last_pour + 4
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:n], err_msg=k)
+
+
 def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
     import shutil
 

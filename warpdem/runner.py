@@ -487,9 +487,14 @@ class Runner:
         chunk = max(self.every, int(round(0.01 / self._stage_dt() / self.every)) * self.every)
         t_wall = time.perf_counter()
         s_wall = sim.step_count
+        # a run paused (or killed after a checkpoint) right at a check point resumes there with
+        # that check still to make: it is made before stepping on
+        on_check_point = sim.step_count > s0 and (sim.step_count - s0) % chunk == 0
         while True:
             done = sim.step_count - s0
-            self._advance((done // chunk + 1) * chunk - done, stage_index)
+            if not on_check_point:
+                self._advance((done // chunk + 1) * chunk - done, stage_index)
+            on_check_point = False
             ke = sim.diagnostics()["kinetic_energy"] / n
             el = sim.time - t0
             rate = n * (sim.step_count - s_wall) / max(time.perf_counter() - t_wall, 1e-9)
