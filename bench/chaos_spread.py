@@ -24,8 +24,8 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from warpdem.runner import ROW_STAGE, Log, Runner  # noqa: E402
-from warpdem.scenario import Scenario  # noqa: E402
+from warpdem.stirring.runner import ROW_STAGE, Log, Runner  # noqa: E402
+from warpdem.stirring.config import Scenario  # noqa: E402
 
 
 def main():

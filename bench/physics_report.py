@@ -16,7 +16,7 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import warpdem as wd  # noqa: E402
-from warpdem.materials import hertz_contact_time, hertz_max_overlap  # noqa: E402
+from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap  # noqa: E402
 
 
 def mats(E, nu, rho, e, mu):

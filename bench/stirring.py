@@ -32,8 +32,8 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from warpdem.runner import Log, Runner  # noqa: E402
-from warpdem.scenario import Scenario  # noqa: E402
+from warpdem.stirring.runner import Log, Runner  # noqa: E402
+from warpdem.stirring.config import Scenario  # noqa: E402
 
 PAPER = dict(d=1.5e-3, diameter=0.075, height=0.195, length=0.030, stirrer_d=0.005, depth=0.117, phi=0.63)
 

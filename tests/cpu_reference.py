@@ -35,7 +35,7 @@ def compute() -> dict:
     """Settled state, forces after FORCE_STEPS steps from it, one recorded step's contact list
     and its coarse-grained fields, all on the CPU. Keys: state/<name>, forces, wall_forces,
     positions_after, rec/<name>, x_rec, radius, field/<name>."""
-    from warpdem.coarse import Grid, coarse_grain
+    from warpdem.analysis.coarse import Grid, coarse_grain
 
     sim, _, _ = box_column("cpu", config=wd.SimulationConfig(damping=20.0, check_every=500, pair_once=False))
     sim.run(int(0.4 / sim._dt_host))

@@ -10,7 +10,7 @@ import pytest
 import warp as wp
 
 import warpdem as wd
-from warpdem import coarse as cg
+from warpdem.analysis import coarse as cg
 from warpdem.kernels import coarse as ck
 
 from util import add_box, box_column

@@ -68,7 +68,7 @@ def test_dt_change_reaches_the_captured_graph(settled_state):
 
 def test_coarse_graining_same_on_cpu_and_cuda(ref):
     # the coarse-graining kernels in float64 give the same fields on both devices (1e-12 relative)
-    from warpdem.coarse import Grid, coarse_grain
+    from warpdem.analysis.coarse import Grid, coarse_grain
 
     rec = cref.section(ref, "rec")
     b = coarse_grain(ref["x_rec"], ref["radius"], rec, Grid(*cref.GRID), cref.COARSE_WIDTH, device="cuda:0")

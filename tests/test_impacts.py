@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import warpdem as wd
-from warpdem.materials import hertz_contact_time, hertz_max_overlap
+from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap
 
 from util import one_material, pair_overlap
 

@@ -15,7 +15,7 @@ import pytest
 import warp as wp
 
 import warpdem as wd
-from warpdem.materials import hertz_contact_time, hertz_max_overlap
+from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap
 
 wp.config.quiet = True
 

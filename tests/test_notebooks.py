@@ -69,7 +69,7 @@ def test_notebook_runs_and_draws(path, notebook_env):
 def test_series_by_pour():
     """The notebooks draw runs of one modulus poured two ways (fill.mu_during_pour) as separate
     series, and the fields of the stiffest modulus' pour with the most runs."""
-    from warpdem import results
+    from warpdem.analysis import results
 
     assert results.pour({"fill": {"mu_during_pour": 0.0}}) == "frictionless"
     assert results.pour({"fill": {"mu_during_pour": None}}) == results.pour({"fill": {"mu_during_pour": 0.3}}) == "frictional"

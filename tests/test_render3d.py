@@ -1,4 +1,4 @@
-"""3D figures (warpdem.render3d, pyvista off-screen) from a small synthetic analysed run file
+"""3D figures (warpdem.viz.render3d, pyvista off-screen) from a small synthetic analysed run file
 with the layout `warpdem analyze` writes (no simulation: a hydrostatic-like field on a
 12 x 12 x 24 grid, masked with the real validity test around a real capped cylinder)."""
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from warpdem import capped_cylinder
-from warpdem.coarse import Grid, principal_stresses, rotation_z, validity_mask
+from warpdem.analysis.coarse import Grid, principal_stresses, rotation_z, validity_mask
 from warpdem.errors import ConfigError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -84,7 +84,7 @@ def _changed(a, b):
 def test_import_never_loads_pyvista():
     # pyvista and VTK blocked: `import warpdem` and the 2D plot module must not need them
     code = ("import sys\nfor m in ('pyvista', 'vtk', 'vtkmodules'): sys.modules[m] = None\n"
-            "import warpdem, warpdem.plots, warpdem.cli, warpdem.analysis, warpdem.render3d\n"
+            "import warpdem, warpdem.viz.plots, warpdem.cli, warpdem.analysis.fields, warpdem.viz.render3d\n"
             "assert 'isosurfaces' in warpdem.plots.FIGURES and 'ellipsoids' in warpdem.plots.FIGURES\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -92,7 +92,7 @@ def test_import_never_loads_pyvista():
 
 def test_missing_pyvista_is_a_config_error(tmp_path, monkeypatch, capsys):
     from warpdem.cli import main
-    from warpdem.plots import plot
+    from warpdem.viz.plots import plot
 
     f = _write_run(str(tmp_path / "a.h5"))
     monkeypatch.setitem(sys.modules, "pyvista", None)  # `import pyvista` now raises ImportError
@@ -105,7 +105,7 @@ def test_missing_pyvista_is_a_config_error(tmp_path, monkeypatch, capsys):
 
 
 def test_bad_size_is_a_config_error(tmp_path):
-    from warpdem.plots import parse_size
+    from warpdem.viz.plots import parse_size
 
     assert parse_size("800x600") == (800, 600) and parse_size(None) is None
     for bad in ("800", "10x10", "axb"):
@@ -116,7 +116,7 @@ def test_bad_size_is_a_config_error(tmp_path):
 def test_file_without_analysis_names_warpdem_analyze(tmp_path, capsys):
     pytest.importorskip("pyvista")
     from warpdem.cli import main
-    from warpdem.plots import plot
+    from warpdem.viz.plots import plot
 
     f = _write_run(str(tmp_path / "raw.h5"), analysed=False)
     for fig in ("isosurfaces", "ellipsoids"):
@@ -128,7 +128,7 @@ def test_file_without_analysis_names_warpdem_analyze(tmp_path, capsys):
 
 def test_stirrer_is_drawn_in_the_frame_of_the_analysis(tmp_path):
     # the snapshot holds the stirrer turned by ANGLE; the rotating frame turns it back onto x
-    from warpdem.render3d import _stirrer_vertices
+    from warpdem.viz.render3d import _stirrer_vertices
 
     f = _write_run(str(tmp_path / "a.h5"))
     with h5py.File(f) as h:
@@ -141,7 +141,7 @@ def test_stirrer_is_drawn_in_the_frame_of_the_analysis(tmp_path):
 def test_isosurfaces_and_ellipsoids_are_drawn(tmp_path):
     pytest.importorskip("pyvista")
     from warpdem.cli import main
-    from warpdem.plots import plot
+    from warpdem.viz.plots import plot
 
     base = _write_run(str(tmp_path / "base.h5"))
     pngs = {}

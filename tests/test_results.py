@@ -1,4 +1,4 @@
-"""warpdem.results on a synthetic run file with the runner's own layout: the header, time
+"""warpdem.analysis.results on a synthetic run file with the runner's own layout: the header, time
 series and drag summaries are written by the runner's methods (Runner._write_header, _flush,
 _summarise) from made-up rows, the snapshots by hand as docs/scenarios.md describes them, and
 the analysis by analysis.analyze."""
@@ -11,10 +11,10 @@ import h5py
 import numpy as np
 import pytest
 
-from warpdem import results
+from warpdem.analysis import results
 from warpdem.errors import ConfigError
-from warpdem.runner import ROW_STAGE, TIMESERIES, Runner, info, open_output
-from warpdem.scenario import Scenario
+from warpdem.stirring.runner import ROW_STAGE, TIMESERIES, Runner, info, open_output
+from warpdem.stirring.config import Scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")  # 1.5 turns, stationary_turns 0.75
@@ -88,7 +88,7 @@ def run_file(tmp_path_factory):
     with h5py.File(out, "a") as h:
         for k, turns in enumerate((0.0, 0.5006, 1.0004, 1.4998)):
             _snapshot(h["snapshots"].create_group(str(k)), turns, g.astype(np.float64), 0.5 * d, r)
-    from warpdem.analysis import analyze
+    from warpdem.analysis.fields import analyze
 
     for w in ("first-half-turn", "stationary"):
         analyze(out, window=w, grid_shape=(6, 6, 10), log=lambda *a: None, vti=False)
@@ -165,7 +165,7 @@ def test_reduce_keeps_attributes_timeseries_analysis_bitwise_and_drops_snapshots
     assert results.drag_table([red])[0]["drag_stationary"] == results.drag_table([src])[0]["drag_stationary"]
     np.testing.assert_array_equal(results.axis_profile(red)["pressure"], results.axis_profile(src)["pressure"])
     with pytest.raises(ConfigError, match="has no snapshots"):
-        from warpdem.analysis import analyze
+        from warpdem.analysis.fields import analyze
 
         analyze(red, vti=False, log=lambda *a: None)
     with pytest.raises(ConfigError, match="run file itself"):
@@ -211,7 +211,7 @@ def test_reduce_float32_fields(run_file, tmp_path):
 
 def test_reduced_file_feeds_the_plots(run_file, tmp_path):
     pytest.importorskip("matplotlib")
-    from warpdem.plots import plot
+    from warpdem.viz.plots import plot
 
     red = str(tmp_path / "r.h5")
     results.reduce(run_file["path"], red)
@@ -390,7 +390,7 @@ def test_pressure_minimum_needs_prominence():
     # lower of the highest values on either side by >= 10 % of the profile's maximum. A
     # hydrostatic fall p = 1 - z with +-2 % wiggles has none; the same with a dip of depth 0.3
     # at z = 0.4 (a bubble) has it there.
-    from warpdem.analysis import local_minimum_above
+    from warpdem.analysis.fields import local_minimum_above
 
     z = np.linspace(0.0, 1.0, 101)
     wiggle = 0.02 * np.sin(40 * z)

@@ -13,8 +13,8 @@ import h5py
 import numpy as np
 import pytest
 
-from warpdem.runner import TIMESERIES, Runner
-from warpdem.scenario import Scenario
+from warpdem.stirring.runner import TIMESERIES, Runner
+from warpdem.stirring.config import Scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")
@@ -301,7 +301,7 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
 
 
 def test_scenario_changes_a_resume_may_make():
-    from warpdem.runner import scenario_changes
+    from warpdem.stirring.runner import scenario_changes
 
     old = json.dumps({"beads": {"E": 5e6, "d": 2e-3}, "engine": {"max_overlap_fraction": 0.1, "skin": 0.2}, "output": {"progress_every_seconds": 5}})
     new = json.loads(old)

@@ -9,8 +9,8 @@ import sys
 import pytest
 
 from warpdem import ConfigError
-from warpdem.materials import rayleigh_time
-from warpdem.scenario import Scenario, schema_markdown
+from warpdem.engine.materials import rayleigh_time
+from warpdem.stirring.config import Scenario, schema_markdown
 
 BASE = {
     "beads": {"d": 2e-3, "E": 5e6},
@@ -105,7 +105,7 @@ def test_yaml_file_and_cli_exit_code(tmp_path):
 def test_pour_friction_is_set_during_pouring_and_restored(tmp_path):
     # fill.mu_during_pour changes the bead-bead friction of the device tables during stages
     # 1-3 only; the settled bed and the rotation use beads.mu
-    from warpdem.runner import Runner
+    from warpdem.stirring.runner import Runner
 
     d = copy.deepcopy(BASE)
     d["fill"] = {"mu_during_pour": 0.0}

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import warpdem as wd
-from warpdem.runner import Runner
-from warpdem.scenario import Scenario
+from warpdem.stirring.runner import Runner
+from warpdem.stirring.config import Scenario
 
 LAMBDA = 50.0
 

@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from warpdem.scenario import Scenario
+from warpdem.stirring.config import Scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from warpdem.vtk import write_mesh_vtp, write_particles_vtp
+from warpdem.viz.vtk import write_mesh_vtp, write_particles_vtp
 
 _DTYPES = {"Float64": "<f8", "Float32": "<f4", "Int32": "<i4", "Int64": "<i8",
            "UInt8": "u1", "UInt32": "<u4", "UInt64": "<u8"}
@@ -175,7 +175,7 @@ def test_image_vti_orders_points_x_fastest(tmp_path):
     import base64
     import xml.etree.ElementTree as ET
 
-    from warpdem.vtk import write_image_vti
+    from warpdem.viz.vtk import write_image_vti
 
     ix, iy, iz = np.meshgrid(np.arange(3), np.arange(4), np.arange(5), indexing="ij")
     field = ix + 10.0 * iy + 100.0 * iz

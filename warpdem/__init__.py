@@ -17,11 +17,11 @@ if _ilu.find_spec("warpdem.kernels") is None:  # pragma: no cover - depends on h
     _spec.loader.exec_module(_mod)
 
 from .errors import ConfigError, SimulationError  # noqa: E402
-from .materials import Material, MaterialTable, hertz_coefficients, rayleigh_time  # noqa: E402
-from .mesh import TriMesh, capped_cylinder, cylinder_container, disc, load_mesh, rectangle  # noqa: E402
-from .model import Model, ModelBuilder  # noqa: E402
-from .scenario import Scenario  # noqa: E402
-from .simulation import Simulation, SimulationConfig, State  # noqa: E402
+from .engine import (  # noqa: E402
+    Material, MaterialTable, Model, ModelBuilder, Simulation, SimulationConfig, State, TriMesh, capped_cylinder,
+    cylinder_container, disc, hertz_coefficients, load_mesh, rayleigh_time, rectangle,
+)
+from .stirring.config import Scenario  # noqa: E402
 
 __all__ = [
     "ConfigError", "SimulationError", "Material", "MaterialTable", "hertz_coefficients", "rayleigh_time",

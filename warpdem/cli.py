@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import __version__
+from warpdem import __version__
 
 
 def main(argv=None) -> int:
@@ -49,32 +49,32 @@ def main(argv=None) -> int:
     if args.command in ("run", "info", "analyze", "plot", "reduce"):
         import warp as wp  # noqa: PLC0415
 
-        from .errors import ConfigError, SimulationError  # noqa: PLC0415
+        from warpdem.errors import ConfigError, SimulationError  # noqa: PLC0415
 
         wp.config.quiet = True
         try:
             if args.command == "info":
-                from .runner import info  # noqa: PLC0415
+                from warpdem.stirring.runner import info  # noqa: PLC0415
 
                 print(info(args.file))
                 return 0
             if args.command == "reduce":
-                from .results import reduce  # noqa: PLC0415
+                from warpdem.analysis.results import reduce  # noqa: PLC0415
 
                 sizes = reduce(args.file, args.output, fields=args.fields)
                 print(f"wrote {args.output}: {sizes}")
                 return 0
             if args.command == "plot":
-                from .plots import plot  # noqa: PLC0415
+                from warpdem.viz.plots import plot  # noqa: PLC0415
 
                 print(f"wrote {plot(args.file, args.figure, args.analysis, args.output, args.size)}")
                 return 0
             if args.command == "analyze":
-                from .analysis import analyze, parse_grid  # noqa: PLC0415
+                from warpdem.analysis.fields import analyze, parse_grid  # noqa: PLC0415
 
                 analyze(args.file, args.window, args.frame, parse_grid(args.grid), args.radius, device=args.device)
                 return 0
-            from .scenario import Scenario  # noqa: PLC0415
+            from warpdem.stirring.config import Scenario  # noqa: PLC0415
 
             scn = Scenario.from_yaml(args.scenario)
             out = args.output or scn.resolved["name"] + ".h5"
@@ -100,8 +100,8 @@ def main(argv=None) -> int:
     if args.command == "demo":
         import warp as wp  # noqa: PLC0415
 
-        from .demo import run_demo  # noqa: PLC0415
-        from .errors import ConfigError, SimulationError  # noqa: PLC0415
+        from warpdem.examples.demo import run_demo  # noqa: PLC0415
+        from warpdem.errors import ConfigError, SimulationError  # noqa: PLC0415
 
         wp.config.quiet = True
         problems = []

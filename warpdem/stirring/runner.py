@@ -32,14 +32,14 @@ import time
 import numpy as np
 import warp as wp
 
-from . import __version__
-from .coarse import mesh_distance
-from .errors import ConfigError, SimulationError
-from .mesh import capped_cylinder, load_mesh, segment_distance
-from .model import ModelBuilder
-from .results import bin_width, binned, windows
-from .scenario import SCHEMA, Key, Scenario
-from .simulation import Simulation, SimulationConfig, subset_state
+from warpdem import __version__
+from warpdem.analysis.coarse import mesh_distance
+from warpdem.errors import ConfigError, SimulationError
+from warpdem.engine.mesh import capped_cylinder, load_mesh, segment_distance
+from warpdem.engine.model import ModelBuilder
+from warpdem.analysis.results import bin_width, binned, windows
+from warpdem.stirring.config import SCHEMA, Key, Scenario
+from warpdem.engine.simulation import Simulation, SimulationConfig, subset_state
 
 STAGES = ["pour_below", "place_cylinder", "pour_above", "settle", "stiffen", "settle_wall", "rotate", "done"]
 FILL_STAGES = ("pour_below", "place_cylinder", "pour_above", "settle")
@@ -381,7 +381,7 @@ class Runner:
             for key in ("kind", "id_i", "id_j", "force", "branch"):
                 c.create_dataset(key, data=contacts[key])
         if self.r["output"]["vtk"]:
-            from .vtk import write_mesh_vtp, write_particles_vtp  # noqa: PLC0415
+            from warpdem.viz.vtk import write_mesh_vtp, write_particles_vtp  # noqa: PLC0415
 
             folder = os.path.splitext(self.output)[0] + "_vtk"
             os.makedirs(folder, exist_ok=True)

@@ -1,7 +1,7 @@
 """Coarse graining of DEM snapshots (physics.md 5): contact stress, volume fraction, pressure
 and kinetic stress on a grid, with a top-hat averaging sphere of radius R.
 
-    from warpdem.coarse import Grid, coarse_grain, from_snapshot
+    from warpdem.analysis.coarse import Grid, coarse_grain, from_snapshot
     with h5py.File("run.h5") as h:
         x, r, contacts, meta = from_snapshot(h["snapshots/3"])
     grid = Grid((-0.02, -0.02, 0.0), (0.02, 0.02, 0.04), (10, 10, 40))
@@ -22,7 +22,7 @@ import math
 import numpy as np
 import warp as wp
 
-from .kernels import coarse as _k
+from warpdem.kernels import coarse as _k
 
 __all__ = ["Grid", "coarse_grain", "contact_stress", "volume_fraction", "kinetic_stress", "principal_stresses",
            "rotate_to_frame", "rotation_z", "from_snapshot", "validity_mask", "mesh_distance", "mesh_winding_number"]

@@ -6,7 +6,7 @@
 For each snapshot in the window (turns from the snapshot attributes), positions, forces and
 branch vectors are rotated into the frame of the stirrer (x' = Q^T x, f' = Q^T f, with Q the
 rotation by the stirrer angle about the vertical axis) or kept in the lab frame, coarse-grained
-on the grid (warpdem.coarse) and averaged. Written to `analysis/<window>_<frame>/` in the same
+on the grid (warpdem.analysis.coarse) and averaged. Written to `analysis/<window>_<frame>/` in the same
 file (never touching the simulation groups): stress [Pa], pressure [Pa], volume fraction,
 validity mask, principal stresses and directions, the pressure and volume-fraction profiles
 along the central vertical axis, z_drop (the pressure minimum above the stirrer), the pressure
@@ -22,8 +22,8 @@ import re
 
 import numpy as np
 
-from .coarse import Grid, coarse_grain, from_snapshot, principal_stresses, rotation_z
-from .errors import ConfigError
+from warpdem.analysis.coarse import Grid, coarse_grain, from_snapshot, principal_stresses, rotation_z
+from warpdem.errors import ConfigError
 
 
 def parse_window(text: str, turns_total: float, stationary_turns: float) -> tuple[float, float, str]:
@@ -98,7 +98,7 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
             vti: bool = True) -> dict:
     """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/, and
     (vti) the fields as `<path without .h5>_<window>_<frame>.vti` for ParaView."""
-    from .runner import open_output  # noqa: PLC0415
+    from warpdem.stirring.runner import open_output  # noqa: PLC0415
 
     if frame not in ("rotating", "lab"):
         raise ConfigError([f"--frame = {frame!r}: allowed: rotating, lab"])
@@ -180,7 +180,7 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
     if vti:
         import os  # noqa: PLC0415
 
-        from .vtk import write_image_vti  # noqa: PLC0415
+        from warpdem.viz.vtk import write_image_vti  # noqa: PLC0415
 
         vti_path = f"{os.path.splitext(path)[0]}_{wname}_{frame}.vti"
         write_image_vti(vti_path, grid.points[0], grid.cell, grid.shape,

@@ -15,10 +15,10 @@ import time
 import numpy as np
 import warp as wp
 
-from .materials import Material, MaterialTable, rayleigh_time
-from .mesh import capped_cylinder, segment_distance
-from .model import ModelBuilder
-from .simulation import Simulation, SimulationConfig
+from warpdem.engine.materials import Material, MaterialTable, rayleigh_time
+from warpdem.engine.mesh import capped_cylinder, segment_distance
+from warpdem.engine.model import ModelBuilder
+from warpdem.engine.simulation import Simulation, SimulationConfig
 
 
 def build(device=None, beads=4000, d=2e-3, E=5e6, seed=0):

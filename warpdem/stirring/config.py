@@ -19,8 +19,8 @@ import math
 import os
 from dataclasses import dataclass
 
-from .errors import ConfigError
-from .materials import Material, RANGES, beta_from_restitution, rayleigh_time
+from warpdem.errors import ConfigError
+from warpdem.engine.materials import Material, RANGES, beta_from_restitution, rayleigh_time
 
 REQUIRED = object()
 
@@ -316,7 +316,7 @@ class Scenario:
     def materials(self):
         """(MaterialTable, bead, side wall, cylinder, floor) for this scenario; the side wall and the
         floor both have the `walls` keys."""
-        from .materials import MaterialTable  # noqa: PLC0415
+        from warpdem.engine.materials import MaterialTable  # noqa: PLC0415
 
         r = self.resolved
         mats = MaterialTable()
@@ -334,7 +334,7 @@ class Scenario:
 
     def run(self, output: str, device=None, resume: bool = False, log=None, max_wall: float | None = None):
         """Run all stages, writing `output` (HDF5); see warpdem.runner.run_scenario."""
-        from .runner import run_scenario  # noqa: PLC0415
+        from warpdem.stirring.runner import run_scenario  # noqa: PLC0415
 
         return run_scenario(self, output, device=device, resume=resume, log=log, max_wall=max_wall)
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .errors import ConfigError
-from .materials import MaterialTable
-from .mesh import TriMesh
+from warpdem.errors import ConfigError
+from warpdem.engine.materials import MaterialTable
+from warpdem.engine.mesh import TriMesh
 
 WALL_KINDS = {"plane": 0, "cylinder_inside": 1, "cylinder_outside": 2}
 

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
+from warpdem.errors import ConfigError
 
 G = 9.81  # [m/s2], as in the runner and the scenario's derived values
 ROTATE_ROW_STAGE = 4  # the time series' `stage` value during the rotation (runner.ROW_STAGE["rotate"])
@@ -101,7 +101,7 @@ def reduce(run_path: str, out_path: str, level: int = 4, fields: str = "float32"
     Returns {"snapshots_dropped", "bytes_in", "bytes_out"}."""
     import h5py  # noqa: PLC0415
 
-    from .runner import open_output  # noqa: PLC0415
+    from warpdem.stirring.runner import open_output  # noqa: PLC0415
 
     if fields not in ("float32", "float64"):
         raise ConfigError([f"reduce: fields = {fields!r}: allowed: float32, float64"])
@@ -135,14 +135,14 @@ def principal_fields(group) -> tuple[np.ndarray, np.ndarray]:
     them out."""
     if all(k in group for k in DERIVED_FIELDS):
         return group["principal_stresses"][()], group["principal_directions"][()]
-    from .coarse import principal_stresses  # noqa: PLC0415
+    from warpdem.analysis.coarse import principal_stresses  # noqa: PLC0415
 
     return principal_stresses(group["stress"][()].astype(np.float64))
 
 
 # ---------------------------------------------------------------------------------- drag
 def _open(path):
-    from .runner import open_output  # noqa: PLC0415
+    from warpdem.stirring.runner import open_output  # noqa: PLC0415
 
     return open_output(str(path))
 
@@ -455,7 +455,7 @@ def bubble_table(paths, group: str = STATIONARY) -> list[dict]:
     = P / (rho_g g L), wall_weight_fraction, snapshots, pour. z_drop is found again in the stored axis
     profile (`analysis.z_drop`), so files analysed before its prominence rule read the same as
     new ones."""
-    from .analysis import z_drop as find_z_drop  # noqa: PLC0415
+    from warpdem.analysis.fields import z_drop as find_z_drop  # noqa: PLC0415
 
     rows = []
     for p in paths:
@@ -487,14 +487,14 @@ TABLE_I_PRINTED = {"particle-particle": {"kn": 24e6, "kt": 26e6, "gamma_n": 2.6,
 
 
 def table_one(E: float = 1.5e9, nu: float = 0.45, e: float = 0.6, d: float = 1.5e-3, density: float = 2500.0, mu: float = 0.5) -> dict:
-    """The coefficients of the paper's Table I from warpdem.materials (LIGGGHTS definitions) for
+    """The coefficients of the paper's Table I from warpdem.engine.materials (LIGGGHTS definitions) for
     beads of modulus E [Pa], Poisson ratio nu, restitution e, diameter d [m] and density [kg/m3]
     against each other and against a cylinder of the same material (R* = d/2, m* = m): per
     contact kind, kn, kt [N m^-3/2], gamma_n, gamma_t [kg s^-1 m^-1/4] (warpdem) and the same
     from the paper's closed-form expressions (`paper_*`), plus E_star = E / (rho_g g d) and
     overlap_weight_over_d, the overlap under one bead's weight over d (how stiff the beads are
     compared with gravity)."""
-    from .materials import Material, MaterialTable, hertz_coefficients  # noqa: PLC0415
+    from warpdem.engine.materials import Material, MaterialTable, hertz_coefficients  # noqa: PLC0415
 
     mats = MaterialTable()
     bead = mats.add(Material("bead", E, nu, density))
@@ -528,9 +528,9 @@ def pair_collision(E: float = 1.5e9, nu: float = 0.45, e: float = 1.0, d: float 
     forms for comparison: force_hertz = (4/3) Y* sqrt(R*) delta^1.5, max_overlap_hertz and
     contact_time_hertz [s] (elastic, physics.md section 6), and the measured max_overlap,
     contact_time and restitution (separation over approach speed)."""
-    from .materials import Material, MaterialTable, hertz_contact_time, hertz_max_overlap  # noqa: PLC0415
-    from .model import ModelBuilder  # noqa: PLC0415
-    from .simulation import Simulation  # noqa: PLC0415
+    from warpdem.engine.materials import Material, MaterialTable, hertz_contact_time, hertz_max_overlap  # noqa: PLC0415
+    from warpdem.engine.model import ModelBuilder  # noqa: PLC0415
+    from warpdem.engine.simulation import Simulation  # noqa: PLC0415
 
     mats = MaterialTable()
     p = mats.add(Material("bead", E, nu, density))
@@ -622,7 +622,7 @@ def _lock(path):
 
 
 def _small_scenario(scenario):
-    from .scenario import Scenario  # noqa: PLC0415
+    from warpdem.stirring.config import Scenario  # noqa: PLC0415
 
     path = Path(scenario)
     if path.suffix not in (".yaml", ".yml"):
@@ -633,7 +633,7 @@ def _small_scenario(scenario):
 def cached_path(scenario: str, cache=None) -> Path:
     """Where small_run keeps `scenario`: <cache>/<name>-<key>.h5, the key hashing the scenario's
     keys, the analysis settings and the warpdem version (a changed scenario runs again)."""
-    from . import __version__  # noqa: PLC0415
+    from warpdem import __version__  # noqa: PLC0415
 
     _, scn = _small_scenario(scenario)
     key = hashlib.sha1(json.dumps({"scenario": scn.user_keys(), "windows": ANALYSIS_WINDOWS, "grid": ANALYSIS_GRID, "version": __version__},
@@ -648,8 +648,8 @@ def small_run(scenario: str, cache=None, device: str = "cpu", log=print) -> str:
     afterwards (cached_path). Runs through Scenario.run, analyses with analysis.analyze (windows
     first-half-turn and stationary, rotating frame, 10x10x40, R = 2 d) as `warpdem analyze`
     does, then reduce(); the full run file is deleted."""
-    from .analysis import analyze  # noqa: PLC0415
-    from .runner import Log  # noqa: PLC0415
+    from warpdem.analysis.fields import analyze  # noqa: PLC0415
+    from warpdem.stirring.runner import Log  # noqa: PLC0415
 
     path, scn = _small_scenario(scenario)
     out = cached_path(str(path), cache)

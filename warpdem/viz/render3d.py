@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-from .errors import ConfigError
+from warpdem.errors import ConfigError
 
 DEFAULT_SIZE = (1200, 900)  # pixels
 
@@ -35,7 +35,7 @@ def require_pyvista(figure: str = "isosurfaces"):
 def _stirrer_vertices(h, g):
     """Stirrer vertices [m] and triangles in the frame of analysis group g: from the last
     snapshot of its window (rotated back by the mesh angle in the rotating frame), or None."""
-    from .coarse import rotation_z  # noqa: PLC0415
+    from warpdem.analysis.coarse import rotation_z  # noqa: PLC0415
 
     snaps = h.get("snapshots")
     if snaps is None:
@@ -160,7 +160,7 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
         else:
             pl.add_text("no isosurface at these levels", position="lower_left", font_size=10, color="red")
     elif figure == "ellipsoids":
-        from .results import principal_fields  # noqa: PLC0415
+        from warpdem.analysis.results import principal_fields  # noqa: PLC0415
 
         lam, vec = principal_fields(g)
         lam, vec = lam.reshape(shape + (3,)), vec.reshape(shape + (3, 3))

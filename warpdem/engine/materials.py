@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
+from warpdem.errors import ConfigError
 
 # Allowed ranges, shared with the scenario schema so that both give the same message.
 RANGES = {

@@ -11,7 +11,7 @@
 - ellipses: the principal stresses in that plane drawn as ellipses with axes sigma.n / P
   along the in-plane principal directions, coloured by P (a 2D cut of Fig. 7).
 - isosurfaces, ellipsoids: the same fields in 3D (Figs. 5 and 7), rendered with pyvista by
-  warpdem.render3d (pyvista is imported only for these two; `pip install -e ".[viz]"`).
+  warpdem.viz.render3d (pyvista is imported only for these two; `pip install -e ".[viz]"`).
 The 2D figures are matplotlib PNGs, 720 x 540 pixels unless --size says otherwise.
 """
 
@@ -23,10 +23,10 @@ import re
 
 import numpy as np
 
-from .errors import ConfigError
+from warpdem.errors import ConfigError
 
 FIGURES_2D = ("drag", "profiles", "pressure-map", "ellipses")
-FIGURES_3D = ("isosurfaces", "ellipsoids")  # warpdem.render3d (pyvista)
+FIGURES_3D = ("isosurfaces", "ellipsoids")  # warpdem.viz.render3d (pyvista)
 FIGURES = FIGURES_2D + FIGURES_3D
 DPI = 120
 
@@ -68,13 +68,13 @@ def _plt():
 def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None, size=None) -> str:
     """Write `figure` of the run file `path` as a PNG (default <path>_<figure>.png) and return
     its path; size: (width, height) or 'WxH' in pixels."""
-    from .runner import open_output  # noqa: PLC0415
+    from warpdem.stirring.runner import open_output  # noqa: PLC0415
 
     if figure not in FIGURES:
         raise ConfigError([f"--figure = {figure!r}: allowed: {', '.join(FIGURES)}"])
     size = parse_size(size)
     if figure in FIGURES_3D:
-        from .render3d import require_pyvista  # noqa: PLC0415
+        from warpdem.viz.render3d import require_pyvista  # noqa: PLC0415
 
         require_pyvista(figure)  # before reading the file: the install is the first thing to fix
     with open_output(path) as h:
@@ -83,7 +83,7 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
         scale_p = rho * 9.81 * L
         out = output or f"{os.path.splitext(path)[0]}_{figure}.png"
         if figure in FIGURES_3D:
-            from .render3d import render  # noqa: PLC0415
+            from warpdem.viz.render3d import render  # noqa: PLC0415
 
             return render(h, path, figure, _analysis_group(h, path, analysis), out, size=size)
         plt = _plt()
@@ -117,7 +117,7 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                 a1.set_ylabel("z / L")
                 a1.legend(fontsize=7)
             else:
-                from .results import vertical_cut  # noqa: PLC0415
+                from warpdem.analysis.results import vertical_cut  # noqa: PLC0415
 
                 # the vertical plane y = 0 through the stirrer axis (rotating frame), interpolated
                 cut = vertical_cut(path, gname, normal="y", offset=0.0)

@@ -23,9 +23,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 import warp as wp
 
-from .errors import ConfigError, SimulationError
-from .kernels import dem
-from .model import Model
+from warpdem.errors import ConfigError, SimulationError
+from warpdem.kernels import dem
+from warpdem.engine.model import Model
 
 # the overlap stops (7, 9, 10): where the limit is set, and that a stopped run can go on
 _RAISE_OVERLAP = "; the scenario key is engine.max_overlap_fraction, and a run stopped by it can --resume with a raised value"

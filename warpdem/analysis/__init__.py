@@ -1,0 +1,1 @@
+"""Analysis of outputs: coarse graining, fields, tables."""

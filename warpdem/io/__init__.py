@@ -1,0 +1,1 @@
+"""Files: the HDF5 output layout, checkpoints and reduced results."""

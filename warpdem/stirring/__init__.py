@@ -1,0 +1,1 @@
+"""The stirring experiment: the typed scenario, its stages and measurements."""
