@@ -24,8 +24,9 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from warpdem.stirring.runner import ROW_STAGE, Log, Runner  # noqa: E402
 from warpdem.stirring.config import Scenario  # noqa: E402
+from warpdem.stirring.protocol import ROW_STAGE  # noqa: E402
+from warpdem.stirring.runner import Runner  # noqa: E402
 
 
 def main():
@@ -35,7 +36,7 @@ def main():
     ap.add_argument("--seed", type=int, default=0, help="0: no perturbation (the plain resume)")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     src = next(p for p in sorted(glob.glob(os.path.join(args.run_dir, "*.h5"))) if os.path.exists(p + ".ckpt"))
     work = tempfile.mkdtemp(prefix="warpdem-chaos-")
     out = os.path.join(work, "run.h5")
@@ -43,8 +44,8 @@ def main():
     shutil.copy(src + ".ckpt", out + ".ckpt")
     os.chmod(out, 0o644)
     os.chmod(out + ".ckpt", 0o644)
-    run = Runner(Scenario.from_yaml(args.scenario), out, device=args.device, log=Log(1e6))
-    resume = run._resume
+    run = Runner(Scenario.from_yaml(args.scenario), out, device=args.device, progress_every=1e6)
+    resume = run.resume
 
     def perturbed():
         resume()
@@ -56,15 +57,25 @@ def main():
             x[k] += 1e-9 * run.d * u / np.linalg.norm(u)
             run.sim.state.particle_x.assign(x)
 
-    run._resume = perturbed
+    run.resume = perturbed
     summ = run.run(resume=True)
     turns = np.asarray(run.rows["turns"])
     drag = np.asarray(run.rows["drag_force"])
     rot = np.asarray(run.rows["stage"]) == ROW_STAGE["rotate"]
-    print(json.dumps({"seed": args.seed, "device": args.device, "drag_turn_mean": float(drag[rot].mean()),
-                      "drag_first_half_turn": summ["drag_first_half_turn"], "drag_stationary": summ["drag_stationary"],
-                      "drag_first_half_turn_dimensionless": summ["drag_first_half_turn_dimensionless"],
-                      "drag_stationary_dimensionless": summ["drag_stationary_dimensionless"], "turns": float(turns[rot].max())}))
+    print(
+        json.dumps(
+            {
+                "seed": args.seed,
+                "device": args.device,
+                "drag_turn_mean": float(drag[rot].mean()),
+                "drag_first_half_turn": summ["drag_first_half_turn"],
+                "drag_stationary": summ["drag_stationary"],
+                "drag_first_half_turn_dimensionless": summ["drag_first_half_turn_dimensionless"],
+                "drag_stationary_dimensionless": summ["drag_stationary_dimensionless"],
+                "turns": float(turns[rot].max()),
+            }
+        )
+    )
     shutil.rmtree(work)
 
 

@@ -5,7 +5,7 @@
 #             because the GPU machine's packed warp has no CPU backend)
 #   bench     the stirring benchmark against the naive step, 50k / 350k / 1M beads (issue 5)
 #   oldbench  the same benchmark run from $OLD_TREE (default .devwarp/old, an earlier commit's tree): the baseline, same call
-#             (OLD_BEADS: sizes, default 350000; OLD_ARGS: further stirring.py arguments, e.g. --pair-passes slots)
+#             (OLD_BEADS: sizes, default 350000; OLD_ARGS: further stirring.py arguments, e.g. --mesh-stream on)
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
@@ -32,7 +32,7 @@ for part in "$@"; do
     bench)
       timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
-        --mesh-stream ${BENCH_MESH_STREAM:-both} --pair-passes ${BENCH_PAIR_PASSES:-both} --pair-once ${BENCH_PAIR_ONCE:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
+        --mesh-stream ${BENCH_MESH_STREAM:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
     oldbench)
       # the same benchmark from another tree (OLD_TREE, default .devwarp/old: an earlier commit's git archive, or a
       # variant of this one), same card and packing

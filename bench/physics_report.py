@@ -1,4 +1,4 @@
-"""Print measured vs. closed-form values of the contact-law checks (physics.md section 6).
+"""Print measured vs. closed-form values of the contact-law checks (docs/physics.md section 6).
 
     python bench/physics_report.py [--device cpu|cuda:0]
 
@@ -16,7 +16,7 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import warpdem as wd  # noqa: E402
-from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap  # noqa: E402
+from warpdem.engine.materials import hertz_contact_time  # noqa: E402
 
 
 def mats(E, nu, rho, e, mu):
@@ -55,10 +55,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     rows = []
     dmax, fmax, tin, _, eff, m, tc = pair_impact(args.device, 4.8e10, 0.2, 2800.0, 0.01, 10.0)
-    rows += [("C&O test 1 delta_max [um]", dmax * 1e6, 274.0), ("C&O test 1 F_max [kN]", fmax / 1e3, 10.70), ("C&O test 1 t_c [us]", tin * 1e6, 40.3)]
+    rows += [
+        ("C&O test 1 delta_max [um]", dmax * 1e6, 274.0),
+        ("C&O test 1 F_max [kN]", fmax / 1e3, 10.70),
+        ("C&O test 1 t_c [us]", tin * 1e6, 40.3),
+    ]
     for e in (0.3, 0.6, 0.9):
         *_, vr, _, _, _ = pair_impact(args.device, 1.5e9, 0.45, 2500.0, 0.75e-3, 0.5, e=e, per_contact=200)
         rows.append((f"restitution e = {e} (pair)", vr, e))

@@ -3,11 +3,10 @@
 Warp compiles the modules ahead of time for an architecture with NVRTC (it needs no driver),
 and this reads each kernel's register count (EIATTR_REGCOUNT) and stack frame in bytes
 (EIATTR_FRAME_SIZE: spills and local arrays) from the cubin's .nv.info section: the numbers
-ptxas -v or Nsight Compute's "Registers Per Thread" give (checked against ncu on the H100 for
-the 2026-12-12 kernels: 78, 114, 34, 32). Occupancy follows: 65,536 registers per
-multiprocessor, allocated per thread in multiples of 8, 256 threads a block.
+ptxas -v or Nsight Compute's "Registers Per Thread" give. Occupancy follows: 65,536 registers
+per multiprocessor, allocated per thread in multiples of 8, 256 threads a block.
 
-    python bench/registers.py                 # sm_90 (H100, H200), forward kernels
+    python bench/registers.py                 # sm_90 (H100, H200): particle_contacts, mesh_contacts, integrate
     python bench/registers.py --arch 80 --module coarse
 """
 
@@ -15,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import importlib
 import os
 import struct
 import sys
@@ -37,7 +37,7 @@ def cubin_attributes(path: str) -> dict[str, dict[str, int]]:
 
     def cstr(base, off):
         end = data.index(b"\0", base + off)
-        return data[base + off:end].decode()
+        return data[base + off : end].decode()
 
     names = [cstr(secs[shstrndx][4], s[0]) for s in secs]
     symtab = next(s for s, n in zip(secs, names) if n == ".symtab")
@@ -69,22 +69,26 @@ def blocks_per_sm(registers: int, block: int = 256) -> int:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--arch", type=int, default=90)
-    ap.add_argument("--module", default="dem", help="a module of warpdem.kernels (dem, coarse)")
+    ap.add_argument(
+        "--module",
+        nargs="+",
+        default=["particle_contacts", "mesh_contacts", "integrate"],
+        help="modules of warpdem.kernels (the step's hot kernels by default)",
+    )
     args = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     wp.init()
-    import importlib
-
-    mod = importlib.import_module(f"warpdem.kernels.{args.module}")
-    out = tempfile.mkdtemp(prefix="warpdem-aot-")
-    wp.compile_aot_module(mod, arch=args.arch, module_dir=out, use_ptx=False)
-    cubin = glob.glob(os.path.join(out, "*.cubin"))[0]
-    print(f"{os.path.basename(cubin)} (warp {wp.__version__}, sm_{args.arch})")
-    print(f"{'kernel':<44} {'registers':>9} {'frame B':>7} {'blocks/SM (256)':>15}")
-    for name, a in sorted(cubin_attributes(cubin).items()):
-        if name.endswith("_cuda_kernel_forward"):
-            r = a.get("registers", 0)
-            print(f"{name[: -len('_cuda_kernel_forward')]:<44} {r:>9} {a.get('frame_bytes', 0):>7} {blocks_per_sm(r):>15}")
+    for module in args.module:
+        mod = importlib.import_module(f"warpdem.kernels.{module}")
+        out = tempfile.mkdtemp(prefix="warpdem-aot-")
+        wp.compile_aot_module(mod, arch=args.arch, module_dir=out, use_ptx=False)
+        cubin = glob.glob(os.path.join(out, "*.cubin"))[0]
+        print(f"{os.path.basename(cubin)} (warp {wp.__version__}, sm_{args.arch})")
+        print(f"{'kernel':<44} {'registers':>9} {'frame B':>7} {'blocks/SM (256)':>15}")
+        for name, a in sorted(cubin_attributes(cubin).items()):
+            if name.endswith("_cuda_kernel_forward"):
+                r = a.get("registers", 0)
+                print(f"{name[: -len('_cuda_kernel_forward')]:<44} {r:>9} {a.get('frame_bytes', 0):>7} {blocks_per_sm(r):>15}")
 
 
 if __name__ == "__main__":

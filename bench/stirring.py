@@ -32,58 +32,71 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from warpdem.stirring.runner import Log, Runner  # noqa: E402
 from warpdem.stirring.config import Scenario  # noqa: E402
+from warpdem.stirring.progress import configure_logging  # noqa: E402
+from warpdem.stirring.runner import Runner  # noqa: E402
 
 PAPER = dict(d=1.5e-3, diameter=0.075, height=0.195, length=0.030, stirrer_d=0.005, depth=0.117, phi=0.63)
 
 
-def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1, pair_once: bool | None = None) -> dict:
+def paper_scenario(n: int, E: float, E_fill: float, seed: int = 1) -> dict:
     """The paper's geometry scaled so that the fill holds about n beads."""
     p = PAPER
     v_bead = math.pi * p["d"] ** 3 / 6
     n_paper = p["phi"] * math.pi * (0.5 * p["diameter"]) ** 2 * p["height"] / v_bead
     s = (n / n_paper) ** (1 / 3)
     return {
-        "name": f"bench_{n}", "seed": seed,
+        "name": f"bench_{n}",
+        "seed": seed,
         "beads": {"d": p["d"], "density": 2500.0, "E": E, "nu": 0.45, "e": 0.6, "mu": 0.5},
         "container": {"diameter": p["diameter"] * s, "height": p["height"] * s},
-        "stirrer": {"length": p["length"] * s, "diameter": p["stirrer_d"] * s, "facets": 32, "segments": 12,
-                    "depth": p["depth"] * s, "rate": 0.5, "turns": 20.0},
+        "stirrer": {
+            "length": p["length"] * s,
+            "diameter": p["stirrer_d"] * s,
+            "facets": 32,
+            "segments": 12,
+            "depth": p["depth"] * s,
+            "rate": 0.5,
+            "turns": 20.0,
+        },
         "fill": {"count": int(n), "packing_fraction": p["phi"], "mu_during_pour": 0.0, "E_during_fill": E_fill},
         # long enough for the lower lattice to land before the stirrer is placed (fall ~0.3 s at 1M beads)
         "settle": {"max_time": 0.3},
-        "output": {"timeseries_every": 1000, "snapshot_every_turns": 0.0, "checkpoint_every_seconds": 1e6, "progress_every_seconds": 20.0},
-        # pair_once True: its buffers exist (the fill runs with it too), the timed rows switch it
-        "engine": {"check_every": 1000, "pair_once": pair_once},
+        "output": {
+            "timeseries_every": 1000,
+            "snapshot_every_turns": 0.0,
+            "checkpoint_every_seconds": 1e6,
+            "progress_every_seconds": 20.0,
+        },
+        "engine": {"check_every": 1000},
     }
 
 
-def settled_runner(n, E, E_fill, device, cache, workdir, pair_once=None):
+def settled_runner(n, E, E_fill, device, cache, workdir):
     """A Runner whose sim holds the settled, stiffened packing (from the cache when there)."""
-    data = paper_scenario(n, E, E_fill, pair_once=pair_once)
+    data = paper_scenario(n, E, E_fill)
     path = os.path.join(workdir, f"bench_{n}.yaml")
     with open(path, "w") as fh:
         json.dump(data, fh)  # JSON is YAML
-    run = Runner(Scenario.from_yaml(path), os.path.join(workdir, f"bench_{n}.h5"), device=device, log=Log(20.0))
+    run = Runner(Scenario.from_yaml(path), os.path.join(workdir, f"bench_{n}.h5"), device=device, progress_every=20.0)
     key = os.path.join(cache, f"packing_{n}_E{E:.3g}_Ef{E_fill:.3g}.npz") if cache else None
     t0 = time.perf_counter()
     if key and os.path.exists(key):
         with np.load(key) as z:
             st = {k: z[k] for k in z.files}
         run.meta["stage"] = "rotate"
-        run.sim = run._make_sim(st["particle_x"], True, run._domain(float(st["particle_x"][:, 2].max())))
+        run.make_sim(st["particle_x"], True, run.app.domain(float(st["particle_x"][:, 2].max())))
         run.sim.load_state(st)
         how = f"loaded {key}"
     else:
-        run._write_header()
+        run.write_header()
         for stage in ("pour_below", "place_cylinder", "pour_above", "settle", "stiffen"):
             run.meta.update(stage=stage, entered=False)
             if stage == "stiffen":
                 # the bench times stirring steps: after the gravity ramp it does not wait for the
                 # kinetic-energy target (up to settle.max_time of stiff steps); --skip steps follow
-                run._settle_until = lambda *a, **k: False
-            getattr(run, "_stage_" + stage)()
+                run.settle_until = lambda *a, **k: False
+            run.run_stage(stage)
         run.meta.update(stage="rotate", entered=False)
         how = f"filled and stiffened in {time.perf_counter() - t0:.0f} s"
         if key:
@@ -120,23 +133,25 @@ def kernel_split(sim, reps):
     restored before each group and afterwards (the integration group alone would drive the
     stirrer into the beads, the force kernels advance the springs)."""
     saved = sim.exact_state()
+    forces = sim._forces
     groups = {
-        "integration": ["clock", "vertices", "end_begin"],  # a step inside a block (Simulation._block)
-        "particle contacts": ["pforces", "pmirror"] if sim._pair_once else (["pslots", "pslotsum"] if sim._pair_slots else ["pforces"]),
-        "mesh contacts": ["mforces"],
+        "integration": [sim._clock, sim._vertices, sim._end_begin],  # a step inside a block (Simulation._block)
+        "particle contacts": [forces.particles, forces.mirrored],
+        "mesh contacts": [forces.mesh],
     }
     out = {}
-    for g, names in groups.items():
+    for g, launches in groups.items():
+        launches = [a for a in launches if a is not None]
         sim.restore_exact_state(saved)
         with Clock(sim.device) as c:
             for _ in range(reps):
-                for nm in names:
-                    sim._launch(nm)
+                for launch in launches:
+                    launch.launch()
         out[g] = c.seconds / reps
     r = max(1, reps // 10)
     with Clock(sim.device) as c:
         for _ in range(r):
-            sim._rebuild()
+            sim.search.rebuild()
     out["rebuild (per rebuild)"] = c.seconds / r
     sim.restore_exact_state(saved)
     return out
@@ -144,25 +159,24 @@ def kernel_split(sim, reps):
 
 def bytes_per_bead_step(sim):
     """Bytes a step must move per bead: every per-bead array each kernel reads or writes once,
-    plus the neighbour slots in use (index + spring read and written; with pair_slots also the
-    slot buffers), the wall springs and the per-bead wall forces (written); neighbours'
+    plus the neighbour slots in use (index + spring read and written), the wall springs and the
+    per-bead wall forces (written); neighbours'
     positions and velocities are assumed to come from cache."""
     nbr = float(sim.contacts.nbr_count.numpy().mean())
     walls = sim.model.wall_count
     # one pass of integrate_end_begin: inv m, inv I; f t f_ext; near flag; x v w in + out; x_at_build
     integrate = (4 + 4) + 3 * 12 + 4 + (24 + 12 + 12) * 2 + 24
-    pforces = 4 * 4 + 24 + 12 + 12 + 4 + walls * (24 + 12) + 12 + 12  # radius mat id inv m; x v w; count; wall springs, wall forces; f t
+    pforces = (
+        4 * 4 + 24 + 12 + 12 + 4 + walls * (24 + 12) + 12 + 12
+    )  # radius mat id inv m; x v w; count; wall springs, wall forces; f t
     pairs = nbr * (4 + 24)  # neighbour index; spring in + out
-    if sim._pair_slots and not sim._pair_once:  # each slot's touch flag, each touching slot's force and torque: written, then read
-        touching = 2 * sim.diagnostics()["contacts_particle"] / sim.model.particle_count
-        pairs += nbr * 2 + touching * 2 * 24
     return integrate + pforces + pairs, nbr
 
 
 def array_bytes(sim):
-    """Bytes held by the simulation's device arrays (model, state, contacts, buffers)."""
+    """Bytes held by the simulation's device arrays (model, state, control, contacts, buffers)."""
     seen, total = set(), 0
-    for obj in (sim, sim.model, sim.state, sim.contacts, sim.model.pairs):
+    for obj in (sim, sim.model, sim.state, sim.control, sim.control.pairs, sim.contacts, sim.search):
         for v in vars(obj).values():
             arrs = [v] if isinstance(v, wp.array) else []
             if isinstance(v, dict):
@@ -190,7 +204,7 @@ def time_stirring(run, how, skin, args, dev):
     sim = run.sim
     n_real = sim.model.particle_count
     print(f"[{n_real} beads, skin {skin:g} d] {how}; dt = {sim.dt.numpy()[0]:.3g} s", flush=True)
-    sim.set_mesh_motion(0, omega=run.der["omega"])
+    sim.set_mesh_motion(0, omega=run.der.omega)
     sim.run(args.skip)
     wp.synchronize_device(dev)
     r0 = sim.rebuilds
@@ -198,18 +212,31 @@ def time_stirring(run, how, skin, args, dev):
         sim.run(args.steps)
     el = c.seconds
     dg = sim.diagnostics()
-    drag = 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.r["stirrer"]["length"]  # [N], before the split's extra launches
+    drag = 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.cfg.stirrer.length  # [N], before the split's extra launches
     split = kernel_split(sim, args.split_reps)
     bpb, nbr = bytes_per_bead_step(sim)
     ps = n_real * args.steps / el
     rb = 1000 * (sim.rebuilds - r0) / args.steps
-    print(f"[{n_real} beads, skin {skin:g} d] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step, drag {drag:.3g} N; split (us): "
-          + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()), flush=True)
-    return {"beads": n_real, "skin_d": skin, "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
-            "neighbours_per_bead": nbr, "rebuilds_per_1000": rb, "us_per_step": el / args.steps * 1e6,
-            "particle_steps_per_s": ps, "memory_MiB": array_bytes(sim) / 2**20, "bytes_per_bead_step": bpb,
-            "implied_bandwidth": bpb * ps, "split_us": {k: v * 1e6 for k, v in split.items()},
-            "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5, "drag_N": drag}
+    print(
+        f"[{n_real} beads, skin {skin:g} d] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step, "
+        f"drag {drag:.3g} N; split (us): " + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()),
+        flush=True,
+    )
+    return {
+        "beads": n_real,
+        "skin_d": skin,
+        "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
+        "neighbours_per_bead": nbr,
+        "rebuilds_per_1000": rb,
+        "us_per_step": el / args.steps * 1e6,
+        "particle_steps_per_s": ps,
+        "memory_MiB": array_bytes(sim) / 2**20,
+        "bytes_per_bead_step": bpb,
+        "implied_bandwidth": bpb * ps,
+        "split_us": {k: v * 1e6 for k, v in split.items()},
+        "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5,
+        "drag_N": drag,
+    }
 
 
 def main():
@@ -224,18 +251,16 @@ def main():
     ap.add_argument("--naive", default=None, help="path of naive_step.py, run at the same sizes in the same call")
     ap.add_argument("--skins", default="0.2", help="Verlet skins to time, in bead diameters (one row each, same packing)")
     ap.add_argument("--split-reps", type=int, default=200)
-    ap.add_argument("--pair-passes", default="both",
-                    help="particle_forces walking the neighbour slots once (1), twice (2), or one thread per slot "
-                         "(slots: SimulationConfig.pair_slots); a comma list, one row each; both = 1,2")
-    ap.add_argument("--mesh-stream", choices=("on", "off", "both"), default="both",
-                    help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)")
-    ap.add_argument("--pair-once", choices=("on", "off", "both"), default="both",
-                    help="each particle pair evaluated once (SimulationConfig.pair_once) or by both partners (both: one row each)")
+    ap.add_argument(
+        "--mesh-stream",
+        choices=("on", "off", "both"),
+        default="both",
+        help="mesh-contact kernel on a second CUDA stream beside the particle contacts (both: one row each)",
+    )
     ap.add_argument("--json", default=None, help="also write the table as JSON here")
     args = ap.parse_args()
-    if args.pair_passes != "both" and not set(args.pair_passes.split(",")) <= {"1", "2", "slots"}:
-        ap.error(f"--pair-passes {args.pair_passes!r}: a comma list of 1, 2, slots (or both)")
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
+    configure_logging(stream=sys.stdout)
     wp.init()
     dev = wp.get_device(args.device)
     wp.set_device(dev)  # events are recorded on the current device's stream
@@ -249,49 +274,64 @@ def main():
     rows = []
     skins = [float(k) for k in args.skins.split(",")]
     for n in sizes:
-        run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir, pair_once=True if args.pair_once != "off" else None)
+        run, how = settled_runner(n, args.E, args.E_fill, dev, args.cache, workdir)
         # the settled state, before any stirring, for the rows with another skin than the
         # runner's default 0.2 d: the same packing and history in a new simulation
         start = run.sim.get_state() if skins != [0.2] else None
         for k, skin in enumerate(skins):
             if k > 0 or skin != 0.2:
-                run.r["engine"]["skin"] = skin * run.d
+                run.cfg.engine.skin = skin * run.d
                 x0 = start["particle_x"]
-                run.sim = run._make_sim(x0, True, run._domain(float(x0[:, 2].max())))
+                run.make_sim(x0, True, run.app.domain(float(x0[:, 2].max())))
                 run.sim.load_state(start)
             streams = ("off", "on") if args.mesh_stream == "both" else (args.mesh_stream,)
-            passes = ("1", "2") if args.pair_passes == "both" else tuple(args.pair_passes.split(","))
-            onces = ("off", "on") if args.pair_once == "both" else (args.pair_once,)
-            for stream, once, npass in [(s, o, p) for s in (streams if dev.is_cuda else ("off",)) for o in onces
-                                        for p in (passes if o == "off" else ("2",))]:  # pair_once has its own walk
+            for stream in streams if dev.is_cuda else ("off",):
                 run.sim.set_mesh_stream(stream == "on")
-                run.sim.set_pair_two_pass(npass == "2")
-                run.sim.set_pair_slots(npass == "slots")
-                run.sim.set_pair_once(once == "on")
                 try:
                     rows.append(time_stirring(run, how, skin, args, dev))
                 except Exception as exc:  # a failed capture must not lose the other rows
-                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}, once {once}, {npass} pass(es)] failed: {exc!r}", flush=True)
+                    print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
-                rows[-1]["pair_passes"] = (npass if npass == "slots" else int(npass)) if once == "off" else "-"
-                rows[-1]["pair_once"] = once
+                rows[-1]["walk"] = "lower-id" if run.sim.lower_side else "two-pass"
             if args.json:
                 with open(args.json, "w") as fh:
-                    json.dump({"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)}, fh, indent=1)
-    print(f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, {args.steps} steps timed after {args.skip}")
+                    json.dump(
+                        {"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)},
+                        fh,
+                        indent=1,
+                    )
+    print(
+        f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, "
+        f"{args.steps} steps timed after {args.skip}"
+    )
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
-    print(f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'once':>4} {'passes':>6} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} {'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}")
+    print(
+        f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'walk':>8} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} "
+        f"{'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}"
+    )
     for r in rows:
-        print(f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['pair_once']:>4} {r['pair_passes']:>6} {r['contacts_per_bead']:>10.2f} {r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
-              f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} {r['implied_bandwidth'] / 1e9:>6.0f} "
-              f"{r['implied_bandwidth'] / bw:>7.1%}")
+        print(
+            f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['walk']:>8} {r['contacts_per_bead']:>10.2f} "
+            f"{r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
+            f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} "
+            f"{r['implied_bandwidth'] / 1e9:>6.0f} "
+            f"{r['implied_bandwidth'] / bw:>7.1%}"
+        )
     print("\nkernel split (us per launch; rebuild per rebuild, times rebuilds per step in the share):")
     for r in rows:
         s = r["split_us"]
-        per_step = s["integration"] + s["particle contacts"] + s["mesh contacts"] + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
+        per_step = (
+            s["integration"]
+            + s["particle contacts"]
+            + s["mesh contacts"]
+            + s["rebuild (per rebuild)"] * r["rebuilds_per_1000"] / 1000
+        )
         parts = ", ".join(f"{k} {v:.1f}" for k, v in s.items())
-        print(f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}, pair once {r['pair_once']}, {r['pair_passes']} pass(es)): {parts}; sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us")
+        print(
+            f"{r['beads']:>9} (skin {r['skin_d']:g} d, mesh stream {r['mesh_stream']}, {r['walk']} walk): {parts}; "
+            f"sum per step {per_step:.1f} us vs measured {r['us_per_step']:.1f} us"
+        )
 
 
 if __name__ == "__main__":

@@ -1,9 +1,28 @@
-"""Warp device code of warpdem (installed as `warpdem.kernels`).
+"""Warp device code of warpdem (installed as `warpdem.kernels`). Each step module holds its
+kernels and, beside them, the plain wrappers that record their launches from (model, state,
+control, contacts).
 
+- types: closed sets (flags, wall kinds, contact kinds, triangle regions) and shared structs.
 - contact_law: the Hertz-Mindlin contact law as small pure @wp.func's.
 - geometry: closest point on a triangle, rotations (float64).
-- dem: every step and rebuild kernel (one module, compiled once).
-- coarse: coarse-graining of stress and volume fraction on a grid (analysis, issue 4).
+- integrate: clock, mesh pose, velocity Verlet.
+- neighbors: cell sort, Verlet list, pair-history remap.
+- particle_contacts: particle-particle forces (one walk per device), with the walls' share.
+- walls: analytic walls: gap, contact law, per-wall sums.
+- mesh_contacts: near-mesh candidates and particle-triangle forces.
+- diagnostics: energy, momentum and contact counts for the time series.
+- coarse: coarse-graining of stress and volume fraction on a grid (analysis).
 """
 
-from . import coarse, contact_law, dem, geometry  # noqa: F401
+from . import (  # noqa: F401
+    coarse,
+    contact_law,
+    diagnostics,
+    geometry,
+    integrate,
+    mesh_contacts,
+    neighbors,
+    particle_contacts,
+    types,
+    walls,
+)

@@ -1,6 +1,6 @@
 """Coarse-graining kernels (one Warp module, so CI compiles it once): contact stress, volume
 fraction and kinetic stress on a set of grid points, with a top-hat sphere of radius R
-(physics.md 5; Glasser & Goldhirsch 2001, MercuryDPM's boundary treatment for walls).
+(docs/physics.md 5; Glasser & Goldhirsch 2001, MercuryDPM's boundary treatment for walls).
 
 Everything is float64. A contact c is given by the centre x_i of its particle i, its branch
 vector b (from the partner's centre, or from the contact point for walls and meshes, to x_i)

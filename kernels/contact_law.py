@@ -1,8 +1,9 @@
 """Hertz-Mindlin contact law with tangential history, as LIGGGHTS `model hertz tangential history`.
 
-Small pure functions, one per piece of the law, called from the pair kernels in `dem.py` and
-unit-tested alone (tests/test_contact_law.py). All quantities SI; overlaps and velocities are
-float32 here because they are computed from float64 position differences first.
+Small pure functions, one per piece of the law, called from the contact kernels (particle_contacts,
+walls, mesh_contacts) and unit-tested alone (tests/test_contact_law.py). All quantities SI and
+float32: the overlap and the relative velocity are formed in float64 (positions, radii,
+velocities) and then rounded, so they keep float32's relative precision however small they are.
 
 Sign convention (LIGGGHTS): n points from partner j to particle i, v_n = (v_i - v_j) . n is
 negative on approach, and F_n = k_n delta - gamma_n v_n is the force on i along n, so the

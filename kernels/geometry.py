@@ -1,15 +1,13 @@
 """Geometry helpers in float64: closest point on a triangle with its Voronoi region.
 
-Region codes returned by `closest_point_triangle` (vertices a, b, c = v0, v1, v2):
-0 face interior; 1 edge v0-v1; 2 edge v1-v2; 3 edge v2-v0; 4 vertex v0; 5 vertex v1; 6 vertex v2.
-The edge numbering matches `warpdem.mesh.TriMesh.tri_edges` (local edge k joins v_k and v_(k+1)).
+`closest_point_triangle` returns a `types.Region` (vertices a, b, c = v0, v1, v2): the face
+interior, edge v0-v1, v1-v2 or v2-v0, or vertex v0, v1 or v2. The edge numbering matches
+`warpdem.engine.mesh.TriMesh.topology()["tri_edges"]` (local edge k joins v_k and v_(k+1)).
 """
 
 import warp as wp
 
-REGION_FACE = wp.constant(0)
-REGION_EDGE0 = wp.constant(1)
-REGION_VERTEX0 = wp.constant(4)
+from .types import Region
 
 
 @wp.func
@@ -22,30 +20,30 @@ def closest_point_triangle(p: wp.vec3d, a: wp.vec3d, b: wp.vec3d, c: wp.vec3d):
     d1 = wp.dot(ab, ap)
     d2 = wp.dot(ac, ap)
     if d1 <= wp.float64(0.0) and d2 <= wp.float64(0.0):
-        return a, 4
+        return a, int(Region.VERTEX0)
     bp = p - b
     d3 = wp.dot(ab, bp)
     d4 = wp.dot(ac, bp)
     if d3 >= wp.float64(0.0) and d4 <= d3:
-        return b, 5
+        return b, int(Region.VERTEX1)
     vc = d1 * d4 - d3 * d2
     if vc <= wp.float64(0.0) and d1 >= wp.float64(0.0) and d3 <= wp.float64(0.0):
-        return a + ab * (d1 / (d1 - d3)), 1
+        return a + ab * (d1 / (d1 - d3)), int(Region.EDGE0)
     cp = p - c
     d5 = wp.dot(ab, cp)
     d6 = wp.dot(ac, cp)
     if d6 >= wp.float64(0.0) and d5 <= d6:
-        return c, 6
+        return c, int(Region.VERTEX2)
     vb = d5 * d2 - d1 * d6
     if vb <= wp.float64(0.0) and d2 >= wp.float64(0.0) and d6 <= wp.float64(0.0):
-        return a + ac * (d2 / (d2 - d6)), 3
+        return a + ac * (d2 / (d2 - d6)), int(Region.EDGE2)
     va = d3 * d6 - d5 * d4
     if va <= wp.float64(0.0) and (d4 - d3) >= wp.float64(0.0) and (d5 - d6) >= wp.float64(0.0):
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), 2
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), int(Region.EDGE1)
     denom = wp.float64(1.0) / (va + vb + vc)
     v = vb * denom
     w = vc * denom
-    return a + ab * v + ac * w, 0
+    return a + ab * v + ac * w, int(Region.FACE)
 
 
 @wp.func

@@ -1,4 +1,4 @@
-"""Coarse graining (physics.md 5): the segment fraction and lens volume against Monte Carlo,
+"""Coarse graining (docs/physics.md, section 5): the segment fraction and lens volume against Monte Carlo,
 the stress and volume fraction of a loaded simple-cubic lattice against the continuum values,
 rotation covariance, the rotating frame, the validity mask, snapshot reading, and the vertical
 force balance of a settled column."""
@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 import warp as wp
+from util import add_box, box_column
 
 import warpdem as wd
 from warpdem.analysis import coarse as cg
+from warpdem.engine.mesh import mesh_distance
 from warpdem.kernels import coarse as ck
 
-from util import add_box, box_column
-
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 
 MC_N = 1_000_000
 MC_SIGMAS = 4.0
@@ -25,16 +25,30 @@ def _segment_fraction(device, a, b, c, R):
     a, b, c = (np.atleast_2d(np.asarray(v, dtype=np.float64)) for v in (a, b, c))
     R = np.broadcast_to(np.asarray(R, dtype=np.float64), (len(a),))
     out = wp.zeros(len(a), dtype=wp.float64, device=device)
-    wp.launch(ck.eval_segment_fraction, dim=len(a), inputs=[wp.array(a, dtype=wp.vec3d, device=device), wp.array(b, dtype=wp.vec3d, device=device),
-                                                            wp.array(c, dtype=wp.vec3d, device=device), wp.array(R, dtype=wp.float64, device=device), out], device=device)
+    wp.launch(
+        ck.eval_segment_fraction,
+        dim=len(a),
+        inputs=[
+            wp.array(a, dtype=wp.vec3d, device=device),
+            wp.array(b, dtype=wp.vec3d, device=device),
+            wp.array(c, dtype=wp.vec3d, device=device),
+            wp.array(R, dtype=wp.float64, device=device),
+            out,
+        ],
+        device=device,
+    )
     return out.numpy()
 
 
 def _lens_volume(device, r, R, s):
     r, R, s = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (r, R, s)))
     out = wp.zeros(r.size, dtype=wp.float64, device=device)
-    wp.launch(ck.eval_lens_volume, dim=r.size, inputs=[wp.array(np.ascontiguousarray(v.ravel()), dtype=wp.float64, device=device) for v in (r, R, s)] + [out],
-              device=device)
+    wp.launch(
+        ck.eval_lens_volume,
+        dim=r.size,
+        inputs=[wp.array(np.ascontiguousarray(v.ravel()), dtype=wp.float64, device=device) for v in (r, R, s)] + [out],
+        device=device,
+    )
     return out.numpy()
 
 
@@ -77,7 +91,11 @@ def test_lens_volume_matches_monte_carlo_and_limits(device):
     # errors (measured: max 1.3). Limits: small sphere inside the big one (4/3 pi min^3),
     # touching and disjoint (0).
     rng = np.random.default_rng(2)
-    cases = [(0.5, 2.0, s) for s in (1.6, 2.0, 2.3, 2.45)] + [(1.0, 1.0, s) for s in (0.3, 1.0, 1.9)] + [(2.0, 0.7, s) for s in (1.5, 2.0, 2.6)]
+    cases = (
+        [(0.5, 2.0, s) for s in (1.6, 2.0, 2.3, 2.45)]
+        + [(1.0, 1.0, s) for s in (0.3, 1.0, 1.9)]
+        + [(2.0, 0.7, s) for s in (1.5, 2.0, 2.6)]
+    )
     r, R, s = (np.array(v) for v in zip(*cases))
     v = _lens_volume(device, r, R, s)
     u = rng.normal(size=(MC_N, 3))
@@ -90,7 +108,12 @@ def test_lens_volume_matches_monte_carlo_and_limits(device):
         se = vs * math.sqrt(p * (1 - p) / MC_N)
         assert abs(v[k] - vs * p) <= MC_SIGMAS * se, (ri, Ri, si, v[k], vs * p, se)
     # limiting cases, both orderings of r and R
-    lim = _lens_volume(device, [0.5, 2.0, 0.5, 0.5, 0.5, 0.5, 1.0], [2.0, 0.5, 2.0, 2.0, 2.0, 2.0, 1.0], [0.0, 1.0, 1.5, 2.5, 3.0, 1.5 + 1e-9, 0.0])
+    lim = _lens_volume(
+        device,
+        [0.5, 2.0, 0.5, 0.5, 0.5, 0.5, 1.0],
+        [2.0, 0.5, 2.0, 2.0, 2.0, 2.0, 1.0],
+        [0.0, 1.0, 1.5, 2.5, 3.0, 1.5 + 1e-9, 0.0],
+    )
     vs = 4 / 3 * math.pi * 0.5**3
     np.testing.assert_allclose(lim[:3], vs, rtol=1e-14)  # inside, inside, internally tangent
     assert lim[3] == 0.0 and lim[4] == 0.0  # externally tangent, disjoint
@@ -123,7 +146,7 @@ def _chord_sum(points, a, R, axis, n):
     """Sum over the lattice lines parallel to `axis` of the chord length inside each sphere."""
     other = [k for k in range(3) if k != axis]
     g = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2) * a
-    q2 = ((points[:, None, other[0]] - g[None, :, 0]) ** 2 + (points[:, None, other[1]] - g[None, :, 1]) ** 2)
+    q2 = (points[:, None, other[0]] - g[None, :, 0]) ** 2 + (points[:, None, other[1]] - g[None, :, 1]) ** 2
     return (2 * np.sqrt(np.clip(R * R - q2, 0, None))).sum(axis=1)
 
 
@@ -168,8 +191,18 @@ def test_cubic_lattice_stress_and_volume_fraction(device):
     sel = pts[::37]
     dist = np.linalg.norm(x[None] - sel[:, None], axis=-1)
     r = 0.5 * a
-    lens = np.where(dist >= r + R, 0.0, np.where(dist <= R - r, 4 / 3 * math.pi * r**3,
-                    math.pi * np.clip(r + R - dist, 0, None) ** 2 * (dist**2 + 2 * dist * (r + R) - 3 * (r - R) ** 2) / (12 * np.maximum(dist, 1e-300))))
+    lens = np.where(
+        dist >= r + R,
+        0.0,
+        np.where(
+            dist <= R - r,
+            4 / 3 * math.pi * r**3,
+            math.pi
+            * np.clip(r + R - dist, 0, None) ** 2
+            * (dist**2 + 2 * dist * (r + R) - 3 * (r - R) ** 2)
+            / (12 * np.maximum(dist, 1e-300)),
+        ),
+    )
     np.testing.assert_allclose(phi[::37], lens.sum(axis=1) / VR, rtol=1e-12)
 
 
@@ -184,8 +217,13 @@ def _random_packing(rng, n=150, box=6.0):
     wi = rng.integers(0, n, 40)  # wall-like contacts: contact point at a random offset
     wb = rng.normal(size=(40, 3)) * 0.5
     ids = np.concatenate([i, wi])
-    return x, {"kind": np.r_[np.zeros(len(i)), np.ones(40)].astype(np.int32), "id_i": ids, "id_j": np.r_[j, np.zeros(40, int)],
-               "force": rng.normal(size=(len(ids), 3)), "branch": np.vstack([branch, wb])}
+    return x, {
+        "kind": np.r_[np.zeros(len(i)), np.ones(40)].astype(np.int32),
+        "id_i": ids,
+        "id_j": np.r_[j, np.zeros(40, int)],
+        "force": rng.normal(size=(len(ids), 3)),
+        "branch": np.vstack([branch, wb]),
+    }
 
 
 def test_rotation_covariance(device):
@@ -274,15 +312,30 @@ def test_grid_and_validity_mask():
     # stirrer: closed cylinder of radius 0.6 and length 2 about x at z = 2; its caps are at x = +-1
     mesh = wd.capped_cylinder(0.6, 2.0, center=(0.0, 0.0, 2.0))
     st = dict(vertices=mesh.vertices, triangles=mesh.triangles)
-    pts = np.array([[0.0, 0.0, 2.0],  # on the axis: 0.6 > R from the surface, but inside
-                    [1.0 + 1.5 * R, 0.0, 2.0], [1.0 + 0.5 * R, 0.0, 2.0], [0.0, 0.0, 2.9], [0.0, 0.0, 2.65], [0.0, 0.0, 0.5]])
+    pts = np.array(
+        [
+            [0.0, 0.0, 2.0],  # on the axis: 0.6 > R from the surface, but inside
+            [1.0 + 1.5 * R, 0.0, 2.0],
+            [1.0 + 0.5 * R, 0.0, 2.0],
+            [0.0, 0.0, 2.9],
+            [0.0, 0.0, 2.65],
+            [0.0, 0.0, 0.5],
+        ]
+    )
     ok = cg.validity_mask(pts, R, stirrer=st)
     np.testing.assert_array_equal(ok, [False, True, False, True, False, True])
-    np.testing.assert_allclose(cg.mesh_distance(pts[1:3], mesh.vertices, mesh.triangles), [1.5 * R, 0.5 * R], rtol=1e-12)
+    np.testing.assert_allclose(mesh_distance(pts[1:3], mesh.vertices, mesh.triangles), [1.5 * R, 0.5 * R], rtol=1e-12)
     np.testing.assert_allclose(np.abs(cg.mesh_winding_number(pts[[0, 1]], mesh.vertices, mesh.triangles)), [1.0, 0.0], atol=1e-9)
     # the mask is returned with the fields, values are still computed
-    out = cg.coarse_grain(np.array([[0.0, 0.0, 2.0]]), 0.1, {"id_i": [], "force": np.zeros((0, 3)), "branch": np.zeros((0, 3))}, pts, R,
-                          container=dict(radius=2.0, floor=0.0), stirrer=st)
+    out = cg.coarse_grain(
+        np.array([[0.0, 0.0, 2.0]]),
+        0.1,
+        {"id_i": [], "force": np.zeros((0, 3)), "branch": np.zeros((0, 3))},
+        pts,
+        R,
+        container=dict(radius=2.0, floor=0.0),
+        stirrer=st,
+    )
     np.testing.assert_array_equal(out["valid"], [False, True, False, True, False, True])
     assert out["volume_fraction"][0] > 0
 
@@ -319,7 +372,7 @@ def settled_contacts(device):
     # The 300-bead column of test_packing (5 x 5 x 12 beads of d = 2 mm in a 5.25 d square box
     # of frictional planes), settled for 0.6 s with weak damping; then one recorded step.
     sim, builder, half = box_column(device, config=wd.SimulationConfig(damping=20.0, check_every=500))
-    sim.run(int(0.6 / sim._dt_host))
+    sim.run(int(0.6 / sim.control.dt_host))
     contacts = sim.record_step()
     return sim, contacts, half
 
@@ -337,7 +390,7 @@ def test_slice_force_balance(settled_contacts, device):
     # Against this smoothed reference the residual is the midpoint-rule error of the slice
     # integral plus the column's residual acceleration: measured <= 9.5e-4 (24^2 points) and
     # <= 6e-4 (48^2); tolerance 3e-3.
-    # Against the *unsmoothed* weight above z0 (the issue's 2 %) the difference is the
+    # Against the *unsmoothed* weight above z0 (a 2 % target) the difference is the
     # layering of this nearly crystalline column (one layer is ~9 % of the weight, smeared by
     # the smoothing over 2R = 4 d): measured +0.3 % to -6.8 % for z0 = 3..8 d, so 2 % cannot be
     # met pointwise at R = 2 d; it is only asserted at 8 % here.
@@ -397,7 +450,7 @@ def disordered_contacts(device):
 
 
 def test_slice_force_balance_disordered(disordered_contacts, device):
-    # The issue's check: integral of sigma_zz over a horizontal slice + the side-wall support
+    # The force balance: integral of sigma_zz over a horizontal slice + the side-wall support
     # above it = the weight of the beads above it, against the plain (unsmoothed) weight, in a
     # disordered bed, at slices 6-12 d above the floor and R = 2 d. The residual is the
     # smoothing of the residual density layering over 2R (see the crystalline test above) plus

@@ -1,4 +1,4 @@
-"""The contact-law functions alone, against the formulas of physics.md section 2, and the
+"""The contact-law functions alone, against the formulas of docs/physics.md section 2, and the
 paper's Table I derived from E, nu, e through the same code path the engine uses."""
 
 import math
@@ -13,8 +13,16 @@ from warpdem.kernels.contact_law import coulomb_cap, hertz_normal_force, hertz_t
 
 @wp.kernel
 def _law(
-    delta: wp.array(dtype=float), vn: wp.array(dtype=float), y: float, g: float, r: float, m: float, beta: float,
-    fn: wp.array(dtype=float), kt: wp.array(dtype=float), gt: wp.array(dtype=float),
+    delta: wp.array(dtype=float),
+    vn: wp.array(dtype=float),
+    y: float,
+    g: float,
+    r: float,
+    m: float,
+    beta: float,
+    fn: wp.array(dtype=float),
+    kt: wp.array(dtype=float),
+    gt: wp.array(dtype=float),
 ):
     i = wp.tid()
     fn[i] = hertz_normal_force(delta[i], vn[i], y, r, m, beta)
@@ -25,9 +33,17 @@ def _law(
 
 @wp.kernel
 def _tangential(
-    s: wp.array(dtype=wp.vec3), vt: wp.array(dtype=wp.vec3), n: wp.array(dtype=wp.vec3), dt: float,
-    fn: wp.array(dtype=float), kt: float, gt: float, mu: float,
-    s_upd: wp.array(dtype=wp.vec3), ft_out: wp.array(dtype=wp.vec3), s_out: wp.array(dtype=wp.vec3),
+    s: wp.array(dtype=wp.vec3),
+    vt: wp.array(dtype=wp.vec3),
+    n: wp.array(dtype=wp.vec3),
+    dt: float,
+    fn: wp.array(dtype=float),
+    kt: float,
+    gt: float,
+    mu: float,
+    s_upd: wp.array(dtype=wp.vec3),
+    ft_out: wp.array(dtype=wp.vec3),
+    s_out: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
     su = tangential_spring_update(s[i], vt[i], n[i], dt)
@@ -38,7 +54,7 @@ def _tangential(
 
 
 def test_normal_and_tangential_coefficients_match_liggghts_formulas(device):
-    # physics.md 2: k_n = 4/3 Y* sqrt(R* d), S_n = 2 Y* sqrt(R* d), gamma_n = -2 sqrt(5/6) beta sqrt(S_n m*),
+    # docs/physics.md 2: k_n = 4/3 Y* sqrt(R* d), S_n = 2 Y* sqrt(R* d), gamma_n = -2 sqrt(5/6) beta sqrt(S_n m*),
     # F_n = k_n d - gamma_n v_n; k_t = 8 G* sqrt(R* d), gamma_t = -2 sqrt(5/6) beta sqrt(k_t m*).
     # float32 evaluation: tolerance 1e-5 relative.
     rng = np.random.default_rng(1)
@@ -60,7 +76,7 @@ def test_normal_and_tangential_coefficients_match_liggghts_formulas(device):
 
 
 def test_spring_update_projects_and_coulomb_caps(device):
-    # physics.md 2: s += v_t dt then s -= (s.n) n; if k_t |s| > mu |F_n|: |F_t| = mu |F_n|, s = -F_t/k_t,
+    # docs/physics.md 2: s += v_t dt then s -= (s.n) n; if k_t |s| > mu |F_n|: |F_t| = mu |F_n|, s = -F_t/k_t,
     # else F_t = -k_t s - gamma_t v_t. float32 with a cancelling projection: 1e-5 relative,
     # 1e-12 m absolute (float32 epsilon times |s| ~ 1e-6 m).
     rng = np.random.default_rng(2)

@@ -5,11 +5,13 @@ written by `python tests/cpu_reference.py` (tests/cpu_reference.py)."""
 
 import os
 
+import cpu_reference as cref
 import numpy as np
 import pytest
 import warp as wp
+from util import beads_on_turntable
 
-import cpu_reference as cref
+from warpdem.analysis.coarse import Grid, coarse_grain
 
 wp.init()
 pytestmark = pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")
@@ -32,7 +34,8 @@ def settled_state(ref):
 
 def test_same_forces_on_cpu_and_cuda(ref, settled_state):
     # Same state and contact history on both devices, 200 steps each: the contact forces agree
-    # to 1e-5 relative (float32 arithmetic; the GPU fuses multiply-adds, the CPU may not).
+    # to 1e-5 relative (float32 arithmetic; the GPU fuses multiply-adds, the CPU may not, and
+    # the CPU's lower-id walk sums each particle's contacts in another order).
     gpu = cref.load("cuda:0", settled_state)
     np.testing.assert_array_equal(gpu.positions(), settled_state["particle_x"])
     gpu.run(cref.FORCE_STEPS)
@@ -61,15 +64,13 @@ def test_dt_change_reaches_the_captured_graph(settled_state):
     sim = cref.load("cuda:0", settled_state)
     sim.run(100)
     t0 = sim.time
-    sim.set_dt(0.5 * sim._dt_host)
+    sim.set_dt(0.5 * sim.control.dt_host)
     sim.run(100)
-    assert sim.time - t0 == pytest.approx(100 * sim._dt_host, rel=1e-12)
+    assert sim.time - t0 == pytest.approx(100 * sim.control.dt_host, rel=1e-12)
 
 
 def test_coarse_graining_same_on_cpu_and_cuda(ref):
     # the coarse-graining kernels in float64 give the same fields on both devices (1e-12 relative)
-    from warpdem.analysis.coarse import Grid, coarse_grain
-
     rec = cref.section(ref, "rec")
     b = coarse_grain(ref["x_rec"], ref["radius"], rec, Grid(*cref.GRID), cref.COARSE_WIDTH, device="cuda:0")
     for k in ("stress", "volume_fraction", "pressure"):
@@ -80,9 +81,7 @@ def test_coarse_graining_same_on_cpu_and_cuda(ref):
 def test_mesh_stream_equals_serial_forces():
     # The mesh kernel on a second stream (forked and joined inside the captured graph) writes
     # only its own near-slot buffers, which integrate_end adds: the same state bitwise as the
-    # two force kernels one after the other, eagerly.
-    from util import beads_on_turntable
-
+    # force kernels one after the other, eagerly (no float atomics feed back into the state).
     serial = beads_on_turntable("cuda:0", mesh_stream=False, use_graph=False)
     forked = beads_on_turntable("cuda:0", mesh_stream=True, use_graph=True)
     assert forked._mesh_stream is not None and serial._mesh_stream is None
@@ -92,58 +91,3 @@ def test_mesh_stream_equals_serial_forces():
     assert forked.rebuilds == serial.rebuilds > 1
     np.testing.assert_array_equal(forked.positions(), serial.positions())
     np.testing.assert_array_equal(forked.forces(), serial.forces())
-
-
-def _graph_equals_eager(**cfg):
-    """The turntable run 1,500 steps eagerly and captured with the mesh stream, under the
-    SimulationConfig settings cfg: bitwise the same positions and forces (no float atomics).
-    Returns the eager simulation."""
-    from util import beads_on_turntable
-
-    eager = beads_on_turntable("cuda:0", mesh_stream=False, use_graph=False, **cfg)
-    graph = beads_on_turntable("cuda:0", mesh_stream=True, use_graph=True, **cfg)
-    eager.run(1500)
-    graph.run(1500)
-    assert graph.rebuilds == eager.rebuilds > 1
-    np.testing.assert_array_equal(graph.positions(), eager.positions())
-    np.testing.assert_array_equal(graph.forces(), eager.forces())
-    return eager
-
-
-def test_pair_once_graph_equals_eager():
-    # pair_once on CUDA: particle_forces then add_mirrored_pair_forces, captured with the mesh
-    # stream, bitwise equal to the same eager steps (no float atomics: the one atomic is an
-    # integer OR, whose result does not depend on the order), and its
-    # forces within float32 summation rounding of both-sides evaluation of the same state
-    # (tests/test_mesh_contacts.py::test_pair_once_equals_both_sides states the bound).
-    eager = _graph_equals_eager(pair_once=True)
-    saved = eager.exact_state()
-    eager.run(1)
-    once = eager.forces()
-    eager.set_pair_once(False)
-    eager.restore_exact_state(saved)
-    eager.run(1)
-    np.testing.assert_allclose(once, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())
-
-
-def test_pair_slots_graph_equals_eager_and_two_walks():
-    # pair_slots on CUDA: pair_slot_forces (one thread per slot) then particle_forces_slots,
-    # captured with the mesh stream, bitwise equal to the same eager steps (no float atomics).
-    # Against particle_forces' two walks from the same state (bitwise on the CPU,
-    # tests/test_mesh_contacts.py::test_pair_kernel_walks_agree_bitwise): nvcc may fuse the
-    # torque's multiply and subtraction inside particle_forces but not across the two slot
-    # kernels, one float32 rounding per term, so the forces agree to float32 summation rounding
-    # (k <= 12 terms: |error| <= k eps_32 max|f|, within 1e-6 max|f|) and the springs, computed
-    # by the same function from the same inputs, to 1e-6 of their largest.
-    eager = _graph_equals_eager(pair_slots=True)
-    saved = eager.exact_state()
-    eager.run(1)
-    slots, slot_springs = eager.forces(), eager.get_state()["pair_spring"]
-    eager.set_pair_slots(False)
-    eager.set_pair_two_pass(True)
-    eager.restore_exact_state(saved)
-    eager.run(1)
-    assert eager.diagnostics()["contacts_particle"] > 100
-    np.testing.assert_allclose(slots, eager.forces(), rtol=0, atol=1e-6 * np.abs(eager.forces()).max())
-    springs = eager.get_state()["pair_spring"]
-    np.testing.assert_allclose(slot_springs, springs, rtol=0, atol=1e-6 * np.abs(springs).max())

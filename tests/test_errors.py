@@ -5,11 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from util import one_material
 
 import warpdem as wd
 from warpdem import ConfigError, SimulationError
-
-from util import one_material
 
 
 @pytest.mark.parametrize(
@@ -29,7 +28,10 @@ def test_material_ranges(kwargs, needle):
     assert "material 'bead'" in str(err.value)
 
 
-@pytest.mark.parametrize("e,mu,needle", [(0.0, 0.5, "e = 0.0: allowed range is (0, 1]"), (1.2, 0.5, "e = 1.2"), (0.5, -1, "mu = -1: allowed range is [0, 10]")])
+@pytest.mark.parametrize(
+    "e,mu,needle",
+    [(0.0, 0.5, "e = 0.0: allowed range is (0, 1]"), (1.2, 0.5, "e = 1.2"), (0.5, -1, "mu = -1: allowed range is [0, 10]")],
+)
 def test_pair_ranges(e, mu, needle):
     mats = wd.MaterialTable()
     a = mats.add(wd.Material("a", 1e9, 0.3, 2500.0))

@@ -1,14 +1,12 @@
-"""Binary collisions against Hertz theory (physics.md section 6, Chung & Ooi 2011 tests 1, 2, 4)."""
+"""Binary collisions against Hertz theory (docs/physics.md section 6, Chung & Ooi 2011 tests 1, 2, 4)."""
 
 import math
 
-import numpy as np
 import pytest
+from util import one_material, pair_overlap
 
 import warpdem as wd
 from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap
-
-from util import one_material, pair_overlap
 
 
 def _pair_impact(device, E, nu, rho, R, v, e=1.0, mu=0.0, steps_per_contact=1000):
@@ -84,7 +82,7 @@ def test_hertz_sphere_on_rigid_plane_chung_ooi_test2(device):
 @pytest.mark.parametrize("e", [0.3, 0.6, 0.9])
 @pytest.mark.parametrize("target", ["particle", "wall"])
 def test_restitution(device, e, target):
-    # physics.md 2: with LIGGGHTS damping and no force clipping the restitution equals the input e;
+    # docs/physics.md 2: with LIGGGHTS damping and no force clipping the restitution equals the input e;
     # measured within 1 % (dt = t_c/200: time-discretisation error ~1e-4).
     R, v, E, nu, rho = 0.75e-3, 0.5, 1.5e9, 0.45, 2500.0
     mats, p, w = one_material(E, nu, rho, e, 0.5)
@@ -109,7 +107,7 @@ def test_restitution(device, e, target):
 
 
 def test_energy_conserved_elastic_frictionless(device):
-    # physics.md 6: e = 1, mu = 0, g = 0: kinetic + elastic energy, elastic = (8/15) Y* sqrt(R*) delta^2.5,
+    # docs/physics.md 6: e = 1, mu = 0, g = 0: kinetic + elastic energy, elastic = (8/15) Y* sqrt(R*) delta^2.5,
     # conserved to 1e-4 over a collision (velocity Verlet, dt = t_c/500: error ~ (dt/t_c)^2).
     R, v = 0.01, 1.0
     sim, eff, m, dt, tc, gap = _pair_impact(device, 4.8e10, 0.2, 2800.0, R, v, steps_per_contact=500)
@@ -128,11 +126,11 @@ def test_energy_conserved_elastic_frictionless(device):
 
 @pytest.mark.parametrize("regime,e,f", [("sliding", 1.0, 2.0), ("sliding", 0.9, 1.5), ("rolling", 0.6, 0.3)])
 def test_oblique_impact_on_plane(device, regime, e, f):
-    # physics.md 6 (Chung & Ooi test 4), rigid limit, no initial spin, sphere on a rigid plane:
+    # docs/physics.md 6 (Chung & Ooi test 4), rigid limit, no initial spin, sphere on a rigid plane:
     # sliding when v_t0/v_n0 >= (7/2) mu (1+e): dv_t = mu (1+e) v_n0, omega = (5/2) mu (1+e) v_n0 / R,
     # within 2 %. Otherwise the rigid sphere leaves rolling with v_t = (5/7) v_t0.
     # In both regimes the tangential impulse spins the sphere about its centre with lever arm
-    # R - delta: I dw = R m dv_t (1 + O(delta/R)), i.e. w R = (5/2)(v_t0 - v_t), checked to 2 %.
+    # R - delta/2: I dw = R m dv_t (1 + O(delta/R)), i.e. w R = (5/2)(v_t0 - v_t), checked to 2 %.
     # Notes on the LIGGGHTS law: (i) friction acts on |F_n| including the tensile tail of the
     # damped force, so for e < 1 the sliding impulse exceeds mu (1+e) m v_n0 (by 9 % at e = 0.6;
     # 0.4 % at e = 0.9, hence the e values here). (ii) The tangential spring is compliant, so the

@@ -1,11 +1,11 @@
-"""Sphere-triangle-mesh contacts against closed forms (physics.md sections 2 and 6).
+"""Sphere-triangle-mesh contacts against closed forms (docs/physics.md sections 2 and 6).
 
 A bead touching a triangulated surface must feel the same single Hertz-Mindlin contact as on
 the analytic surface, whatever triangle feature (face, edge, vertex) it sits over: one
 contact per flat face (coplanar triangles share one contact and one tangential spring), one
 per sharp edge or corner. Against a rigid mesh R* = r and m* = m (as for a wall).
 
-Units SI. Soft millimetre beads (E = 1e7 Pa) keep the step count small; all on the CPU.
+Units SI. Soft millimetre beads (E = 1e7 Pa) keep the step count small.
 """
 
 import math
@@ -13,16 +13,16 @@ import math
 import numpy as np
 import pytest
 import warp as wp
+from util import beads_on_turntable
 
 import warpdem as wd
-from warpdem.engine.materials import hertz_contact_time, hertz_max_overlap
+from warpdem.engine.materials import STANDARD_GRAVITY, hertz_contact_time, hertz_max_overlap
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 
 R = 1e-3  # bead radius [m]
-R32 = float(np.float32(R))  # the engine stores radii in float32: overlaps are r32 - distance
 E_BEAD, NU, RHO = 1e7, 0.3, 2500.0
-G = 9.81
+G = STANDARD_GRAVITY
 
 
 def _materials(e, mu, E=E_BEAD, nu=NU):
@@ -63,7 +63,7 @@ def test_capped_cylinder_topology_and_volume():
     r, length, n_around, n_along = 2.5e-3, 30e-3, 32, 12  # the paper's stirrer mesh
     m = wd.capped_cylinder(r, length, n_around, n_along)
     topo = m.topology()
-    # 2 n_around n_along side triangles + 2 n_around cap triangles = 832 (physics.md section 1)
+    # 2 n_around n_along side triangles + 2 n_around cap triangles = 832 (docs/physics.md section 1)
     assert len(m.triangles) == 2 * n_around * n_along + 2 * n_around == 832
     # closed 2-manifold: every edge has exactly two triangles, E = 3 T / 2
     assert len(topo["edge_tris"]) == 3 * 832 // 2
@@ -172,7 +172,7 @@ def test_bead_rests_on_one_contact(device, case):
     d_h = _hertz_static_overlap(m, 1.0, y)
     # released with half the equilibrium overlap; contact damping (e = 0.5, damping ratio
     # ~0.2 at omega_n ~ 6e3 rad/s) settles it in ~1 ms, the run lasts 3000 dt = 26 ms
-    sim, f, m = _rest_on(device, "mesh", xy, mats, bead, wall, R32 - 0.5 * d_h, alternate)
+    sim, f, m = _rest_on(device, "mesh", xy, mats, bead, wall, R - 0.5 * d_h, alternate)
     mg = m * G
     # one contact: F_z = m g to 1e-5 (float32 forces: ~2e-7). Two contacts at the same depth
     # would each carry m g / 2 at delta = 2^(-2/3) delta_H = 0.63 delta_H.
@@ -180,7 +180,7 @@ def test_bead_rests_on_one_contact(device, case):
     assert np.max(np.abs(f[:, :2])) < 1e-6 * mg
     assert np.max(np.abs(sim.torques()[0])) < 1e-6 * mg * R
     # equilibrium overlap delta_H = (3 m g / (4 Y* sqrt(R)))^(2/3) to 1e-4 (measured ~1e-8)
-    delta = R32 - sim.positions()[0, 2]
+    delta = R - sim.positions()[0, 2]
     assert delta == pytest.approx(d_h, rel=1e-4)
     # the reaction on the mesh is -m g (Newton's third law through mesh_force_torque)
     fm, _ = sim.mesh_force_torque(0)
@@ -202,7 +202,7 @@ def _roll(device, surface):
     m = RHO * 4.0 / 3.0 * math.pi * R**3
     d_h = _hertz_static_overlap(m, 1.0, y)
     b = wd.ModelBuilder(mats)
-    x0 = np.array([-4e-3, -2e-3, R32 - d_h])  # released at the equilibrium overlap
+    x0 = np.array([-4e-3, -2e-3, R - d_h])  # released at the equilibrium overlap
     b.add_particle(x0, R, bead, v=ROLL_V0)
     if surface == "mesh":  # 20 x 20 quads of 1 mm over +-10 mm: 800 triangles
         b.add_mesh(wd.rectangle((0, 0, 0), (10e-3, 0, 0), (0, 10e-3, 0), 20, 20), wall)
@@ -216,8 +216,17 @@ def _roll(device, surface):
         sim.run(1)
         fz.append(sim.forces()[0, 2])
     m = float(model.particle_mass_host[0])
-    return {"x0": x0, "x": sim.positions()[0], "v": sim.velocities()[0], "w": sim.angular_velocities()[0],
-            "fz": np.array(fz), "m": m, "d_h": d_h, "t": sim.time, "rebuilds": sim.rebuilds}
+    return {
+        "x0": x0,
+        "x": sim.positions()[0],
+        "v": sim.velocities()[0],
+        "w": sim.angular_velocities()[0],
+        "fz": np.array(fz),
+        "m": m,
+        "d_h": d_h,
+        "t": sim.time,
+        "rebuilds": sim.rebuilds,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -227,15 +236,14 @@ def rolling(device):
 
 def test_sliding_then_rolling_on_triangles_closed_form(rolling):
     r = rolling["mesh"]
-    m, c = r["m"], R32 - r["d_h"]  # lever arm of the contact: c = r - delta
+    m, c = r["m"], R - 0.5 * r["d_h"]  # lever arm of the contact: c = r - delta/2
     inertia = 0.4 * m * R**2
     v0 = np.linalg.norm(ROLL_V0)
     u = ROLL_V0 / v0
     # slide with friction mu m g until v = c w; angular momentum about the contact line,
     # m c v + I w, is conserved whatever the friction history (all tangential forces act at
     # the contact point), so v_f = v0 / (1 + I / (m c^2)) (= 5/7 v0 for c = R), along v0.
-    # Tolerance 1e-4: float32 velocities lose a fixed fraction of an ulp of each increment
-    # mu g dt/2 = 1.3e-5 m/s (ulp(0.08) = 7.5e-9): measured 3.6e-5.
+    # Tolerance 1e-4 (float32 forces; the velocities add in float64).
     v_f = v0 / (1.0 + inertia / (m * c * c))
     assert r["v"] == pytest.approx(v_f * u, abs=1e-4 * v_f)
     assert r["w"] == pytest.approx(np.cross([0.0, 0.0, 1.0], v_f * u) / c, abs=1e-4 * v_f / c)
@@ -296,7 +304,7 @@ def test_drop_on_edge_or_vertex_rebounds_as_on_plane(device, plane_drop, case):
     e, v0 = 0.5, 0.2
     v, fmax = _drop(device, "mesh", DROP_CASES[case], e=e, v0=v0)
     vp, fmax_p = plane_drop
-    # normal restitution = e (physics.md section 2); at dt = t_c/100 the discrete contact
+    # normal restitution = e (docs/physics.md section 2); at dt = t_c/100 the discrete contact
     # gives e to ~1.2e-3 (measured; converges to ~4e-4 at t_c/800): tolerance 2e-3
     assert v[2] / v0 == pytest.approx(e, rel=2e-3)
     # and the same as on the analytic plane to 1e-5 (plane's float32 gap rounding: 2e-6)
@@ -323,7 +331,7 @@ def _incline(device, cfg, theta, mu):
     b.add_mesh(wd.rectangle((0, 0, 0), 10e-3 * u, 10e-3 * side, 40, 40), wall)
     # two beads on separate lanes (cells), so that alternate_sort swaps their storage slots
     for y_lane in (-4e-3, 4e-3):
-        b.add_particle(-6.863e-3 * u + y_lane * side + (R32 - d_h) * n, R, bead)
+        b.add_particle(-6.863e-3 * u + y_lane * side + (R - d_h) * n, R, bead)
     model = b.finalize(device)
     dt = 0.15 * wd.rayleigh_time(R, RHO, E_BEAD, NU)
     sim = wd.Simulation(model, dt, cfg)
@@ -332,9 +340,9 @@ def _incline(device, cfg, theta, mu):
     orders, slip = set(), []
     for _ in range(40):
         sim.run(int(0.08 / dt / 40))
-        orders.add(tuple(model.particle_id.numpy().tolist()))
-        # slip velocity of the contact point, v - c w (c = r - delta), sampled 40 times
-        slip.append(sim.velocities() @ u - (sim.angular_velocities() @ side) * (R32 - d_h))
+        orders.add(tuple(sim.state.particle_id.numpy().tolist()))
+        # slip velocity of the contact point, v - c w (c = r - delta/2), sampled 40 times
+        slip.append(sim.velocities() @ u - (sim.angular_velocities() @ side) * (R - 0.5 * d_h))
     t2, v2 = sim.time, sim.velocities() @ u
     dist = (sim.positions() - model.initial_x) @ u
     return (v2 - v1) / (t2 - t1), v2, np.array(slip), dist, orders
@@ -342,15 +350,17 @@ def _incline(device, cfg, theta, mu):
 
 def test_incline_rolls_without_slip_across_edges(device):
     theta, mu = math.radians(20.0), 0.5
-    assert math.tan(theta) < 3.5 * mu  # rolling regime (physics.md section 6)
+    assert math.tan(theta) < 3.5 * mu  # rolling regime (docs/physics.md section 6)
     a_roll = 5.0 / 7.0 * G * math.sin(theta)  # a = (5/7) g sin(theta)
     runs = {}
-    for name, cfg in (("default", wd.SimulationConfig()),
-                      ("forced", wd.SimulationConfig(force_rebuild_every=3, alternate_sort=True))):
+    for name, cfg in (
+        ("default", wd.SimulationConfig()),
+        ("forced", wd.SimulationConfig(force_rebuild_every=3, alternate_sort=True)),
+    ):
         a, v, slip, dist, orders = _incline(device, cfg, theta, mu)
         runs[name] = a
-        # a = (5/7) g sin(theta) within 1e-3 (brief: 1 %). The lever arm r - delta instead of
-        # r shifts it by -2e-4; sliding would give g (sin - mu cos) = -0.04 g.
+        # a = (5/7) g sin(theta) within 1e-3 (brief: 1 %). The lever arm r - delta/2 instead of
+        # r shifts it by -1e-4; sliding would give g (sin - mu cos) = -0.04 g.
         assert a == pytest.approx(np.full(2, a_roll), rel=1e-3)
         # no slip: |v - c w| < 1e-5 v at all 40 samples (measured 4e-8 v). A spring lost at
         # each edge crossing (or carried to the wrong storage slot at a rebuild) reloads
@@ -383,7 +393,7 @@ def test_bead_on_turntable(device):
     d_h = _hertz_static_overlap(m, 1.0, y)
     r0 = 15e-3
     b = wd.ModelBuilder(mats)
-    b.add_particle((r0, 0.0, R32 - d_h), R, bead)
+    b.add_particle((r0, 0.0, R - d_h), R, bead)
     b.add_mesh(wd.disc(30e-3, 64), wall, pivot=(0, 0, 0), axis=(0, 0, 1), omega=0.0)  # fan of 64
     model = b.finalize(device)
     m = float(model.particle_mass_host[0])
@@ -442,6 +452,41 @@ def test_bead_on_turntable(device):
     # spring lost at an edge would drop the friction to zero and reload it over ~1 ms
     assert max(f_dev) < 2e-2 * f_c
     assert fm[2] == pytest.approx(-m * G, rel=1e-4)
+
+
+@pytest.mark.parametrize("surface", ["mesh", "plane"])
+def test_angular_momentum_balances_at_the_contact_point(device, surface):
+    # An oblique, spinning impact on a tilted surface (mu = 0.3: sticks, then slides): at every
+    # step in contact the torque on the surface about a point p balances the bead's, its torque
+    # about its centre plus (x - p) x F, to float32 rounding (1e-6 of r |F|, measured 8e-8): the surface's
+    # torque takes the bead's contact point, r - delta/2 from its centre. Another point, the
+    # wall surface at r - delta, would leave (delta/2) n x F_t, 2e-3 of r |F| here.
+    mats, bead, wall = _materials(e=0.5, mu=0.3)
+    n = np.array([math.sin(0.5), 0.0, math.cos(0.5)])
+    u = np.cross([0.0, 1.0, 0.0], n)
+    b = wd.ModelBuilder(mats, gravity=(0.0, 0.0, 0.0))
+    v0 = 0.2
+    b.add_particle(1.02 * R * n, R, bead, v=v0 * (0.6 * u - 0.8 * n) + [0.0, 0.05, 0.0], w=(30.0, -50.0, 80.0))
+    if surface == "mesh":
+        b.add_mesh(wd.rectangle((0, 0, 0), 5e-3 * u, (0, 5e-3, 0), 5, 5), wall, pivot=(0, 0, 0))
+    else:
+        b.add_plane((0, 0, 0), n, wall)
+    model = b.finalize(device)
+    y = _y_eff(mats, bead, wall)
+    tc = hertz_contact_time(y, R, float(model.particle_mass_host[0]), v0)
+    sim = wd.Simulation(model, tc / 100)
+    worst, in_contact = 0.0, 0
+    for _ in range(200):
+        sim.run(1)
+        x, f, t = sim.positions()[0], sim.forces()[0], sim.torques()[0]
+        if not f.any():
+            continue
+        in_contact += 1
+        # the mesh's torque is about its pivot + offset (the origin), the wall's about the origin
+        t_surface = sim.mesh_force_torque(0)[1] if surface == "mesh" else sim.wall_torques()[0]
+        worst = max(worst, np.linalg.norm(t_surface + t + np.cross(x, f)) / (R * np.linalg.norm(f)))
+    assert in_contact > 50
+    assert worst < 1e-6
 
 
 # ------------------------------------------------------------------------------------------
@@ -527,29 +572,27 @@ def test_load_mesh_stl_round_trip(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------
-# Engine bug: analytic-plane overlap precision (kept last: the file is run with -x)
+# Analytic-plane overlap precision
 # ------------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("E", [1e7, 1.5e9])
 def test_analytic_plane_overlap_precision(device, E):
-    """ENGINE BUG, kernels/dem.py particle_forces, wall loop: `delta = ri - float(gap)` rounds
-    the float64 centre-to-wall gap (~r = 1e-3 m) to float32 before the subtraction, so the
-    overlap is quantised in steps of ulp_f32(r) = 1.2e-10 m (5.8e-11 m at r = 0.75 mm). At
-    rest the overlap is delta_H = 0.34 um (E = 10 MPa) or 7.4 nm (the paper's beads, 1.5 GPa,
-    d = 1.5 mm): the normal force chatters by 4e-4 resp. 7e-3 of m g. The mesh contact does
-    it in float64 (`delta = float(ri64 - dist)`) and is exact. Fix: delta = float(wp.float64(ri)
-    - gap) (verified on a copy: plane and mesh then agree bitwise)."""
+    """The overlap with an analytic wall is taken in float64, `delta = float(ri - gap)`
+    (kernels/walls.py), as the mesh contact's: rounding the centre-to-wall gap
+    (~r = 1e-3 m) to float32 first would quantise the overlap in steps of ulp_f32(r) =
+    1.2e-10 m. At rest the overlap is delta_H = 0.34 um (E = 10 MPa) or 7.4 nm (the paper's
+    beads, 1.5 GPa, d = 1.5 mm), where that would make the normal force chatter by 4e-4 resp.
+    7e-3 of m g."""
     r = R if E == 1e7 else 0.75e-3
     nu = NU if E == 1e7 else 0.45
-    r32 = float(np.float32(r))
     mats, bead, wall = _materials(e=0.6, mu=0.5, E=E, nu=nu)
     y = _y_eff(mats, bead, wall)
     m = RHO * 4.0 / 3.0 * math.pi * r**3
     d_h = _hertz_static_overlap(m, 1.0, y, r)
     for surface in ("mesh", "plane"):
         b = wd.ModelBuilder(mats)
-        b.add_particle((0.3e-3, 0.1e-3, r32 - 0.5 * d_h), r, bead)
+        b.add_particle((0.3e-3, 0.1e-3, r - 0.5 * d_h), r, bead)
         if surface == "mesh":
             b.add_mesh(wd.rectangle((0, 0, 0), (6e-3, 0, 0), (0, 6e-3, 0), 6, 6), wall)
         else:
@@ -565,7 +608,7 @@ def test_analytic_plane_overlap_precision(device, E):
         mg = float(model.particle_mass_host[0]) * G
         # at rest: F_z = m g to 1e-5 at every step, delta = delta_H to 1e-4
         assert np.max(np.abs(np.array(fz) / mg - 1.0)) < 1e-5, surface
-        assert r32 - sim.positions()[0, 2] == pytest.approx(d_h, rel=1e-4), surface
+        assert r - sim.positions()[0, 2] == pytest.approx(d_h, rel=1e-4), surface
 
 
 def test_fused_half_kicks_equal_single_steps(device):
@@ -573,8 +616,6 @@ def test_fused_half_kicks_equal_single_steps(device):
     # one kernel (integrate_end_begin), which also adds the mesh kernel's forces from their
     # near slots: the state is bitwise that of blocks of one step (begin, forces, end), with
     # beads resting on a turning mesh so that every force kernel contributes.
-    from util import beads_on_turntable
-
     fused = beads_on_turntable(device, check_every=100)
     single = beads_on_turntable(device, check_every=1)
     fused.run(1500)
@@ -588,91 +629,25 @@ def test_fused_half_kicks_equal_single_steps(device):
     np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)
 
 
-def test_pair_kernel_walks_agree_bitwise(device):
-    # particle_forces walks the neighbour slots once (contact law where a slot touches) or
-    # twice (overlap test, then the law for the touching slots from a bit mask), or one thread
-    # per slot evaluates it and a second kernel sums the slots (pair_slots): the same contacts,
-    # the same contact law and the same sums in the same order, so bitwise the same state
-    # (springs included, via positions) on the CPU. (On CUDA the compiler may fuse a multiply
-    # and the torque sum in particle_forces and not in pair_slot_forces: tests/test_cuda.py.)
-    # Both-sides evaluation throughout: pair_once (the CPU default) has its own walk.
-    from util import beads_on_turntable
-
-    one = beads_on_turntable(device, pair_once=False, pair_two_pass=False)
-    two = beads_on_turntable(device, pair_once=False, pair_two_pass=True)
-    slots = beads_on_turntable(device, pair_once=False, pair_slots=True)
-    for sim in (one, two, slots):
-        sim.run(1500)
-    assert one.diagnostics()["contacts_particle"] > 100
-    assert one.rebuilds == two.rebuilds == slots.rebuilds > 1
-    for other in (two, slots):
-        np.testing.assert_array_equal(other.positions(), one.positions())
-        np.testing.assert_array_equal(other.forces(), one.forces())
-        np.testing.assert_array_equal(other.get_state()["pair_spring"], one.get_state()["pair_spring"])
-    # switched off mid-run (and on again) it goes on bitwise too: the slot buffers are remade each step
-    slots.set_pair_slots(False)
-    one.run(200)
-    slots.run(100)
-    slots.set_pair_slots(True)
-    slots.run(100)
-    np.testing.assert_array_equal(slots.positions(), one.positions())
-    # and a simulation built without it allocates the buffers when first switched on
-    late = beads_on_turntable(device, pair_once=False, pair_two_pass=False)
-    late.run(1500)
-    late.set_pair_slots(True)
-    late.run(200)
-    np.testing.assert_array_equal(late.positions(), one.positions())
-    np.testing.assert_array_equal(late.get_state()["pair_spring"], one.get_state()["pair_spring"])
-
-
-def test_pair_once_equals_both_sides(device):
-    # pair_once: each pair evaluated by its lower-id particle, which stores the force for the
-    # partner to subtract. The same contacts and the same contact law on the same inputs, so
-    # the springs are bitwise those of both-sides evaluation; the per-particle sums run in
-    # another order: a sum of k float32 terms is exact to k * eps_32 * sum|terms| (k <= 12
-    # here, eps_32 = 6e-8), so forces and torques agree to 1e-6 of the largest.
-    from util import beads_on_turntable
-
-    sim = beads_on_turntable(device, pair_once=True)  # its buffers; both sides first
-    sim.set_pair_once(False)
-    sim.run(1500)
-    assert sim.diagnostics()["contacts_particle"] > 100
-    saved = sim.exact_state()
-    sim.run(1)
-    ref = sim.get_state()
-    sim.set_pair_once(True)
-    sim.restore_exact_state(saved)
-    sim.run(1)
-    once = sim.get_state()
-    np.testing.assert_array_equal(once["particle_x"], ref["particle_x"])  # the drift uses the step's start forces
-    np.testing.assert_array_equal(once["pair_ids"], ref["pair_ids"])
-    np.testing.assert_array_equal(once["pair_spring"], ref["pair_spring"])
+def test_cpu_walks_agree(device):
+    # The CPU evaluates each pair once, by its lower-id particle, when a particle has at most
+    # 64 neighbour slots, and with the two-pass walk of CUDA (both partners) above. The same
+    # contacts and the same contact law on the same inputs: the springs are bitwise equal; the
+    # per-particle sums run in another order: a sum of k float32 terms is exact to
+    # k * eps_32 * sum|terms| (k <= 12 here, eps_32 = 6e-8), so forces and torques agree to
+    # 1e-6 of the largest.
+    lower = beads_on_turntable(device)
+    both = beads_on_turntable(device, max_neighbors=65)
+    assert lower.lower_side == (device == "cpu") and not both.lower_side
+    lower.run(1500)
+    assert lower.diagnostics()["contacts_particle"] > 100
+    start = lower.get_state()
+    for sim in (lower, both):
+        sim.load_state(start)
+        sim.run(1)
+    a, b = lower.get_state(), both.get_state()
+    np.testing.assert_array_equal(a["particle_x"], b["particle_x"])  # the drift uses the step's start forces
+    np.testing.assert_array_equal(a["pair_ids"], b["pair_ids"])
+    np.testing.assert_array_equal(a["pair_spring"], b["pair_spring"])
     for k in ("particle_f", "particle_t"):
-        scale = np.abs(ref[k]).max()
-        np.testing.assert_allclose(once[k], ref[k], rtol=0, atol=1e-6 * scale)
-    # and back: after 1,500 steps with pair_once (the partners' copies of the springs stale),
-    # switching it off copies the springs over, and the next step is again the same to float32
-    # rounding (without the copy, on the 10,000-bead bench packing, they differed by 0.35 % of
-    # the largest)
-    sim.run(1500)
-    saved = sim.exact_state()
-    sim.run(1)
-    ref = sim.get_state()
-    sim.restore_exact_state(saved)
-    sim.set_pair_once(False)
-    sim.run(1)
-    both = sim.get_state()
-    np.testing.assert_array_equal(both["pair_spring"], ref["pair_spring"])
-    for k in ("particle_f", "particle_t"):
-        np.testing.assert_allclose(both[k], ref[k], rtol=0, atol=1e-6 * np.abs(ref[k]).max())
-    # that the history survives rebuilds with pair_once: tests/test_packing.py
-
-
-def test_pair_once_needs_its_buffers(device):
-    from util import beads_on_turntable
-
-    sim = beads_on_turntable(device, pair_once=False)
-    with pytest.raises(wd.ConfigError, match="SimulationConfig\\(pair_once=True\\)"):
-        sim.set_pair_once(True)
-    with pytest.raises(wd.ConfigError, match="max_neighbors = 65: pair_once allows at most 64"):
-        beads_on_turntable(device, pair_once=True, max_neighbors=65)
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6 * np.abs(b[k]).max())

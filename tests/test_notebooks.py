@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from warpdem.analysis import tables
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
@@ -40,8 +42,14 @@ def notebook_env(tmp_path_factory):
 def test_notebooks_exist_without_outputs():
     nbformat = pytest.importorskip("nbformat")
     names = [p.name for p in NOTEBOOKS]
-    for stem in ("01_contact_model_table1", "02_fig2_drag_vs_turns", "03_fig3_drag_vs_stiffness", "04_fig4_drag_vs_depth",
-                 "05_fig5_6_pressure_and_packing", "06_fig7_stress_ellipses"):
+    for stem in (
+        "01_contact_model_table1",
+        "02_fig2_drag_vs_turns",
+        "03_fig3_drag_vs_stiffness",
+        "04_fig4_drag_vs_depth",
+        "05_fig5_6_pressure_and_packing",
+        "06_fig7_stress_ellipses",
+    ):
         assert stem + ".ipynb" in names
     for p in NOTEBOOKS:
         nb = nbformat.read(p, as_version=4)
@@ -60,8 +68,13 @@ def test_notebook_runs_and_draws(path, notebook_env):
     before = _listing(ROOT / "results")
     client = nbclient.NotebookClient(nb, kernel_name="python3", timeout=1800, resources={"metadata": {"path": str(path.parent)}})
     client.execute()  # raises CellExecutionError with the traceback on the first failing cell
-    pngs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-            if o.get("output_type") in ("display_data", "execute_result") and "image/png" in o.get("data", {})]
+    pngs = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+        if o.get("output_type") in ("display_data", "execute_result") and "image/png" in o.get("data", {})
+    ]
     assert pngs, f"{path.name} drew no figure"
     assert _listing(ROOT / "results") == before, f"{path.name} wrote into results/"
 
@@ -69,20 +82,25 @@ def test_notebook_runs_and_draws(path, notebook_env):
 def test_series_by_pour():
     """The notebooks draw runs of one modulus poured two ways (fill.mu_during_pour) as separate
     series, and the fields of the stiffest modulus' pour with the most runs."""
-    from warpdem.analysis import results
-
-    assert results.pour({"fill": {"mu_during_pour": 0.0}}) == "frictionless"
-    assert results.pour({"fill": {"mu_during_pour": None}}) == results.pour({"fill": {"mu_during_pour": 0.3}}) == "frictional"
+    assert tables.pour({"fill": {"mu_during_pour": 0.0}}) == "frictionless"
+    assert tables.pour({"fill": {"mu_during_pour": None}}) == tables.pour({"fill": {"mu_during_pour": 0.3}}) == "frictional"
 
     def row(E, h, p):
         return {"name": f"{p}_{E:g}_{h:g}", "E": E, "depth_requested_over_L": h, "h_over_L": h + 0.1, "pour": p}
 
-    rows = [row(5e7, 1.0, "frictionless"), row(5e7, 3.9, "frictionless"), row(5e7, 1.0, "frictional"), row(5e7, 2.0, "frictional"),
-            row(5e7, 3.9, "frictional"), row(5e6, 3.9, "frictionless"), row(1.5e7, 3.9, "frictionless")]
-    s = results.depth_series(rows, by_pour=True)
+    rows = [
+        row(5e7, 1.0, "frictionless"),
+        row(5e7, 3.9, "frictionless"),
+        row(5e7, 1.0, "frictional"),
+        row(5e7, 2.0, "frictional"),
+        row(5e7, 3.9, "frictional"),
+        row(5e6, 3.9, "frictionless"),
+        row(1.5e7, 3.9, "frictionless"),
+    ]
+    s = tables.depth_series(rows, by_pour=True)
     assert sorted(s) == [(5e7, "frictional"), (5e7, "frictionless")]
-    assert [r["depth_requested_over_L"] for r in s[(5e7, "frictional")]] == [1.0, 2.0, 3.9]
-    assert sorted(results.depth_series(rows)) == [5e7]  # without by_pour, the two pours are one series
-    h, rs = results.stiffness_series(rows, by_pour=True)
-    assert h == 3.9 and [r["E"] for r in rs] == [5e6, 1.5e7, 5e7] and {r["pour"] for r in rs} == {"frictionless"}
-    assert results.field_reference(rows)["name"] == "frictional_5e+07_3.9"
+    assert list(s[(5e7, "frictional")]["depth_requested_over_L"]) == [1.0, 2.0, 3.9]
+    assert sorted(tables.depth_series(rows)) == [5e7]  # without by_pour, the two pours are one series
+    h, rs = tables.stiffness_series(rows, by_pour=True)
+    assert h == 3.9 and list(rs["E"]) == [5e6, 1.5e7, 5e7] and set(rs["pour"]) == {"frictionless"}
+    assert tables.field_reference(rows)["name"] == "frictional_5e+07_3.9"

@@ -14,7 +14,10 @@ import pytest
 
 from warpdem import capped_cylinder
 from warpdem.analysis.coarse import Grid, principal_stresses, rotation_z, validity_mask
+from warpdem.cli import main
 from warpdem.errors import ConfigError
+from warpdem.viz.plots import parse_size, plot
+from warpdem.viz.render3d import _stirrer_vertices
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 L, D, RC, ZS, ZA, RHO, D_BEAD = 0.016, 0.00533, 0.014, 0.040, 0.016, 2500.0, 0.002
@@ -26,13 +29,20 @@ def _write_run(path, analysed=True, tilt=0.0, masked_value=None):
     """A run file: scenario attribute, one snapshot with the stirrer (lab frame, turned by
     ANGLE) and, if analysed, analysis/stationary_rotating. tilt [-] adds P * tilt * x / RC to
     the pressure; masked_value overwrites the pressure at invalid points [Pa]."""
-    scn = {"name": "synthetic", "beads": {"d": D_BEAD, "density": RHO}, "stirrer": {"length": L, "diameter": D, "turns": 1.0},
-           "container": {"diameter": 2 * RC, "height": ZS}, "derived": {"axis_height": ZA, "container_radius": RC, "stationary_turns": 0.5}}
+    scn = {
+        "name": "synthetic",
+        "beads": {"d": D_BEAD, "density": RHO},
+        "stirrer": {"length": L, "diameter": D, "turns": 1.0},
+        "container": {"diameter": 2 * RC, "height": ZS},
+        "derived": {"axis_height": ZA, "container_radius": RC, "stationary_turns": 0.5},
+    }
     stir = capped_cylinder(0.5 * D, L, center=(0, 0, ZA), axis=(1, 0, 0))
     grid = Grid((-RC, -RC, 0.0), (RC, RC, ZS), (12, 12, 24))
     x = grid.points
     R = 2 * D_BEAD
-    valid = validity_mask(x, R, container=dict(radius=RC, floor=0.0, top=ZS), stirrer=dict(vertices=stir.vertices, triangles=stir.triangles))
+    valid = validity_mask(
+        x, R, container=dict(radius=RC, floor=0.0, top=ZS), stirrer=dict(vertices=stir.vertices, triangles=stir.triangles)
+    )
     # P ~ rho phi g (zs - z), raised near the stirrer; the deviatoric part turns with position
     r_axis = np.hypot(x[:, 1], x[:, 2] - ZA)
     P = RHO * 0.6 * 9.81 * (ZS - x[:, 2]) * (1.0 + 0.8 * np.exp(-((r_axis / (1.5 * D)) ** 2)) * (np.abs(x[:, 0]) < 0.6 * L))
@@ -56,14 +66,21 @@ def _write_run(path, analysed=True, tilt=0.0, masked_value=None):
         g.attrs.update(window="stationary", frame="rotating", snapshots=1, turns_from=0.0, turns_to=1.0, radius=R)
         g.attrs["grid_shape"] = np.array(grid.shape)
         lam, vec = principal_stresses(S)
-        for k, v in (("points", x), ("stress", S), ("pressure", P), ("volume_fraction", np.full(len(x), 0.6)), ("valid", valid),
-                     ("principal_stresses", lam), ("principal_directions", vec)):
+        for k, v in (
+            ("points", x),
+            ("stress", S),
+            ("pressure", P),
+            ("volume_fraction", np.full(len(x), 0.6)),
+            ("valid", valid),
+            ("principal_stresses", lam),
+            ("principal_directions", vec),
+        ):
             g.create_dataset(k, data=v)
     return path
 
 
 def _img(path):
-    import matplotlib.image as mpimg
+    import matplotlib.image as mpimg  # noqa: PLC0415  optional: the tests that draw skip without it
 
     return (mpimg.imread(path)[..., :3] * 255).round().astype(np.uint8)
 
@@ -82,18 +99,18 @@ def _changed(a, b):
 
 
 def test_import_never_loads_pyvista():
-    # pyvista and VTK blocked: `import warpdem` and the 2D plot module must not need them
-    code = ("import sys\nfor m in ('pyvista', 'vtk', 'vtkmodules'): sys.modules[m] = None\n"
-            "import warpdem, warpdem.viz.plots, warpdem.cli, warpdem.analysis.fields, warpdem.viz.render3d\n"
-            "assert 'isosurfaces' in warpdem.plots.FIGURES and 'ellipsoids' in warpdem.plots.FIGURES\n")
+    # pyvista and VTK blocked: `import warpdem`, the runner (its VTK writers) and the 2D plot module must not need them
+    code = (
+        "import sys\nfor m in ('pyvista', 'vtk', 'vtkmodules'): sys.modules[m] = None\n"
+        "import warpdem, warpdem.viz.plots, warpdem.cli, warpdem.analysis.fields, warpdem.viz.render3d\n"
+        "import warpdem.io.vtk, warpdem.stirring.runner, warpdem.analysis.tables, warpdem.analysis.notebook_data\n"
+        "assert 'isosurfaces' in warpdem.viz.plots.FIGURES and 'ellipsoids' in warpdem.viz.plots.FIGURES\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
 
 
 def test_missing_pyvista_is_a_config_error(tmp_path, monkeypatch, capsys):
-    from warpdem.cli import main
-    from warpdem.viz.plots import plot
-
     f = _write_run(str(tmp_path / "a.h5"))
     monkeypatch.setitem(sys.modules, "pyvista", None)  # `import pyvista` now raises ImportError
     with pytest.raises(ConfigError, match="pyvista"):
@@ -105,8 +122,6 @@ def test_missing_pyvista_is_a_config_error(tmp_path, monkeypatch, capsys):
 
 
 def test_bad_size_is_a_config_error(tmp_path):
-    from warpdem.viz.plots import parse_size
-
     assert parse_size("800x600") == (800, 600) and parse_size(None) is None
     for bad in ("800", "10x10", "axb"):
         with pytest.raises(ConfigError, match="--size"):
@@ -115,9 +130,6 @@ def test_bad_size_is_a_config_error(tmp_path):
 
 def test_file_without_analysis_names_warpdem_analyze(tmp_path, capsys):
     pytest.importorskip("pyvista")
-    from warpdem.cli import main
-    from warpdem.viz.plots import plot
-
     f = _write_run(str(tmp_path / "raw.h5"), analysed=False)
     for fig in ("isosurfaces", "ellipsoids"):
         with pytest.raises(ConfigError, match="has no analysis: run `warpdem analyze"):
@@ -128,8 +140,6 @@ def test_file_without_analysis_names_warpdem_analyze(tmp_path, capsys):
 
 def test_stirrer_is_drawn_in_the_frame_of_the_analysis(tmp_path):
     # the snapshot holds the stirrer turned by ANGLE; the rotating frame turns it back onto x
-    from warpdem.viz.render3d import _stirrer_vertices
-
     f = _write_run(str(tmp_path / "a.h5"))
     with h5py.File(f) as h:
         v, t = _stirrer_vertices(h, h["analysis/stationary_rotating"])
@@ -140,9 +150,6 @@ def test_stirrer_is_drawn_in_the_frame_of_the_analysis(tmp_path):
 
 def test_isosurfaces_and_ellipsoids_are_drawn(tmp_path):
     pytest.importorskip("pyvista")
-    from warpdem.cli import main
-    from warpdem.viz.plots import plot
-
     base = _write_run(str(tmp_path / "base.h5"))
     pngs = {}
     for fig in ("isosurfaces", "ellipsoids"):

@@ -4,6 +4,7 @@ output layout, pouring without overlaps, torque balance, bitwise kill-and-resume
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,9 +13,13 @@ import time
 import h5py
 import numpy as np
 import pytest
+import yaml
 
-from warpdem.stirring.runner import TIMESERIES, Runner
+from warpdem.engine import STANDARD_GRAVITY
+from warpdem.io.checkpoint import read_checkpoint, write_checkpoint
+from warpdem.io.output import TIMESERIES, Output, open_output
 from warpdem.stirring.config import Scenario
+from warpdem.stirring.runner import Runner, run_scenario, scenario_changes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")
@@ -22,8 +27,6 @@ CKPT_STEPS = 4000
 
 
 def _tiny(tmp_path, **output):
-    import yaml
-
     with open(TINY) as fh:
         data = yaml.safe_load(fh)
     data["output"].update(output)
@@ -39,7 +42,7 @@ def tiny_run(tmp_path_factory):
     path = _tiny(tmp, checkpoint_every_steps=CKPT_STEPS, vtk=True)
     out = str(tmp / "run.h5")
     t = time.perf_counter()
-    summary = Scenario.from_yaml(str(path)).run(out, device="cpu")
+    summary = run_scenario(Scenario.from_yaml(str(path)), out, device="cpu")
     return {"yaml": path, "out": out, "summary": summary, "seconds": time.perf_counter() - t, "tmp": tmp}
 
 
@@ -48,8 +51,16 @@ def test_output_layout(tiny_run):
         assert h.attrs["status"] == "complete"
         scn = json.loads(h.attrs["scenario"])
         assert scn["derived"]["dt"] == pytest.approx(h.attrs["dt"])
-        for k in ("bead_count", "packing_fraction_global", "free_surface_height", "depth_over_L", "drag_first_half_turn",
-                  "drag_stationary", "drag_first_half_turn_dimensionless", "drag_stationary_dimensionless"):
+        for k in (
+            "bead_count",
+            "packing_fraction_global",
+            "free_surface_height",
+            "depth_over_L",
+            "drag_first_half_turn",
+            "drag_stationary",
+            "drag_first_half_turn_dimensionless",
+            "drag_stationary_dimensionless",
+        ):
             assert k in h.attrs, k
         n = int(h.attrs["bead_count"])
         ts = h["timeseries"]
@@ -81,7 +92,7 @@ def test_pouring_lattice_has_no_overlaps(tiny_run):
     scn = Scenario.from_yaml(str(tiny_run["yaml"]))
     r = Runner(scn, str(tiny_run["tmp"] / "unused.h5"), device="cpu")
     r.with_mesh = True  # the second pour avoids the stirrer
-    x = r._lattice(1500, 0.0015)
+    x = r.lattice(1500, 0.0015)
     d = scn.resolved["beads"]["d"]
     diff = x[:, None, :] - x[None, :, :]
     dist = np.sqrt((diff**2).sum(-1)) + np.eye(len(x)) * 1e9
@@ -118,7 +129,7 @@ def test_weight_carried_before_rotation(tiny_run):
         settle = np.nonzero(ts["stage"][:] == 3)[0][-1]
         n = int(h.attrs["bead_count"])
         load = ts["floor_load"][settle] + ts["wall_load"][settle] - ts["force_z"][settle]
-    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * 9.81
+    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * STANDARD_GRAVITY
     assert load == pytest.approx(weight, rel=5e-3)
 
 
@@ -132,7 +143,7 @@ def test_frictionless_side_wall_fill_then_friction(tiny_run):
         step, wall = ts["step"][:], ts["wall_load"][:]
         n = int(h.attrs["bead_count"])
         k = int(h.attrs["side_wall_friction_from_step"])
-    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * 9.81
+    weight = n * 2500.0 * math.pi * (2e-3) ** 3 / 6 * STANDARD_GRAVITY
     assert 0 < k < step[-1]
     assert np.all(wall[step <= k] == 0.0)
     assert np.abs(wall[step > k]).max() > 1e-3 * weight
@@ -211,10 +222,10 @@ class _PauseAtStep(Runner):
         super().__init__(*args, max_wall=1e9, **kw)
         self.pause_step = pause_step
 
-    def _maybe_checkpoint(self):
+    def maybe_checkpoint(self):
         if self.sim.step_count >= self.pause_step:
             self.stop_at = 0.0  # the budget is spent now
-        super()._maybe_checkpoint()
+        super().maybe_checkpoint()
 
 
 def test_pause_on_a_settle_check_step_resumes_bitwise(tiny_run, tmp_path):
@@ -240,10 +251,6 @@ def test_pause_on_a_settle_check_step_resumes_bitwise(tiny_run, tmp_path):
 
 
 def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
-    import shutil
-
-    import yaml
-
     data = yaml.safe_load(open(tiny_run["yaml"]))
     data["stirrer"]["rate"] = 1.5
     changed = tmp_path / "changed.yaml"
@@ -251,8 +258,12 @@ def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
     out = tmp_path / "r.h5"
     shutil.copy(tiny_run["out"], out)
     shutil.copy(tiny_run["out"] + ".ckpt", str(out) + ".ckpt")
-    r = subprocess.run([sys.executable, "-m", "warpdem", "run", str(changed), "-o", str(out), "--resume", "--device", "cpu"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "warpdem", "run", str(changed), "-o", str(out), "--resume", "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 2 and "the scenario differs" in r.stderr and "stirrer.rate" in r.stderr
     i = subprocess.run([sys.executable, "-m", "warpdem", "info", tiny_run["out"]], capture_output=True, text=True, timeout=120)
     assert i.returncode == 0 and "status: complete" in i.stdout and "drag_stationary" in i.stdout
@@ -261,15 +272,17 @@ def test_resume_refuses_a_changed_scenario(tiny_run, tmp_path):
 def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
     # an overlap limit far below the impact overlaps of pouring: the run must stop at once,
     # say why and which setting, mark the output as failed and keep its checkpoint
-    import yaml
-
     data = yaml.safe_load(open(TINY))
     data["engine"] = {"max_overlap_fraction": 1e-4}
     path = tmp_path / "unstable.yaml"
     path.write_text(yaml.safe_dump(data))
     out = tmp_path / "u.h5"
-    r = subprocess.run([sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--device", "cpu"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 1
     assert "max_overlap_fraction = 0.0001" in r.stderr and "last checkpoint" in r.stderr
     assert os.path.exists(str(out) + ".ckpt")
@@ -278,8 +291,11 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
     # the stop threshold is one of the keys a resume may change: with it raised the run goes on
     data["engine"] = {"max_overlap_fraction": 0.1}
     path.write_text(yaml.safe_dump(data))
-    p = subprocess.Popen([sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--resume", "--device", "cpu"],
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "warpdem", "run", str(path), "-o", str(out), "--resume", "--device", "cpu"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines = []
     try:
         for line in p.stderr:
@@ -301,34 +317,65 @@ def test_unstable_run_stops_keeps_checkpoint_and_exits_nonzero(tmp_path):
 
 
 def test_scenario_changes_a_resume_may_make():
-    from warpdem.stirring.runner import scenario_changes
-
-    old = json.dumps({"beads": {"E": 5e6, "d": 2e-3}, "engine": {"max_overlap_fraction": 0.1, "skin": 0.2}, "output": {"progress_every_seconds": 5}})
+    old = json.dumps(
+        {
+            "beads": {"E": 5e6, "d": 2e-3},
+            "engine": {"max_overlap_fraction": 0.1, "skin": 0.2},
+            "output": {"progress_every_seconds": 5},
+        }
+    )
     new = json.loads(old)
     new["engine"]["max_overlap_fraction"] = 0.3
     new["output"]["progress_every_seconds"] = 30
-    assert scenario_changes(old, json.dumps(new)) == ([], ["engine.max_overlap_fraction: 0.1 -> 0.3", "output.progress_every_seconds: 5 -> 30"])
+    assert scenario_changes(old, json.dumps(new)) == (
+        [],
+        ["engine.max_overlap_fraction: 0.1 -> 0.3", "output.progress_every_seconds: 5 -> 30"],
+    )
     new["beads"]["E"] = 5e7
     new["engine"]["skin"] = 0.3
     blocking, _ = scenario_changes(old, json.dumps(new))
     assert blocking == ["beads.E", "engine.skin"]
     # a key the schema gained after the checkpoint was written blocks only when set away from its default
     newer = json.loads(old)
-    newer["engine"]["pair_once"] = None
+    newer["output"]["timeseries_every"] = 100
     assert scenario_changes(old, json.dumps(newer)) == ([], [])
-    newer["engine"]["pair_once"] = True
-    assert scenario_changes(old, json.dumps(newer))[0] == ["engine.pair_once"]
+    newer["output"]["timeseries_every"] = 200
+    assert scenario_changes(old, json.dumps(newer))[0] == ["output.timeseries_every"]
+    # the capacities may be raised (a run stopped by an overflow goes on), and the folder of the file may change
+    moved = json.loads(old)
+    moved["engine"]["max_mesh_contacts"] = 8
+    assert scenario_changes(json.dumps(dict(json.loads(old), base_dir="/a")), json.dumps(dict(moved, base_dir="/b"))) == (
+        [],
+        ["engine.max_mesh_contacts: None -> 8"],
+    )
+    # a key the schema lost (the switchable pair walks) is no change when it was left at null
+    older = json.loads(old)
+    older["engine"]["pair_once"] = None
+    assert scenario_changes(json.dumps(older), old) == ([], [])
+
+
+def test_timeseries_is_appended_in_place(tiny_run):
+    # resizable chunked datasets with their units: each flush appends, none is re-created
+    with h5py.File(tiny_run["out"]) as h:
+        ts = h["timeseries"]
+        for k in TIMESERIES:
+            assert ts[k].maxshape == (None,) and ts[k].chunks is not None, k
+            assert ts[k].attrs["unit"] == ts.attrs[f"unit_{k}"]
 
 
 def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp_path):
-    import shutil
-
     out = tmp_path / "a.h5"
     shutil.copy(tiny_run["out"], out)
-    r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "stationary", "--grid", "6x6x10"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "stationary", "--grid", "6x6x10"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
-    r = subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "2:1"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "warpdem", "analyze", str(out), "--window", "2:1"], capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 2 and "--window = '2:1'" in r.stderr
     with h5py.File(out, "a") as h:
         g = h["analysis/stationary_rotating"]
@@ -348,19 +395,60 @@ def test_analyze_writes_fields_and_refuses_files_without_snapshots(tiny_run, tmp
 
 
 def test_plots_are_written_and_not_blank(tiny_run, tmp_path):
-    import shutil
-
     pytest.importorskip("matplotlib")
     out = tmp_path / "p.h5"
     shutil.copy(tiny_run["out"], out)
-    r = subprocess.run([sys.executable, "-m", "warpdem", "plot", str(out), "--figure", "profiles"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "warpdem", "plot", str(out), "--figure", "profiles"], capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 2 and "has no analysis" in r.stderr
-    assert subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(out), "--grid", "6x6x10"], capture_output=True, timeout=300).returncode == 0
-    import matplotlib.image as mpimg
-
+    assert (
+        subprocess.run(
+            [sys.executable, "-m", "warpdem", "analyze", str(out), "--grid", "6x6x10"], capture_output=True, timeout=300
+        ).returncode
+        == 0
+    )
+    mpimg = pytest.importorskip("matplotlib.image")
     for fig in ("drag", "profiles", "pressure-map", "ellipses"):
         png = tmp_path / f"{fig}.png"
-        r = subprocess.run([sys.executable, "-m", "warpdem", "plot", str(out), "--figure", fig, "-o", str(png)], capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [sys.executable, "-m", "warpdem", "plot", str(out), "--figure", fig, "-o", str(png)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 0, r.stderr[-1500:]
         img = mpimg.imread(png)
         assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # drawn, not a blank canvas
+
+
+def test_output_appends_to_a_file_with_fixed_size_time_series(tmp_path):
+    # files written with fixed-size datasets (results/) read as before; a resumed run's first
+    # write turns each into a resizable one holding the same rows, then appends in place
+    path = str(tmp_path / "old.h5")
+    with h5py.File(path, "w") as h:
+        h.attrs["scenario"] = "{}"
+        g = h.create_group("timeseries")
+        for k in TIMESERIES:
+            g.create_dataset(k, data=np.arange(3, dtype=np.int64 if k == "step" else np.float64))
+        h.create_group("snapshots")
+    out = Output(path)
+    out.rows_written = 3
+    rows = {k: [0, 1, 2, 3, 4] for k in TIMESERIES}
+    out.write(rows, {"stage": "rotate"}, status="running")
+    rows = {k: v + [5] for k, v in rows.items()}
+    out.write(rows, {})
+    with open_output(path) as h:
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(h["timeseries"][k][:], np.arange(6), err_msg=k)
+            assert h["timeseries"][k].maxshape == (None,)
+        assert h.attrs["status"] == "running" and h.attrs["stage"] == "rotate"
+
+
+def test_checkpoint_is_written_atomically_and_read_back(tmp_path):
+    path = str(tmp_path / "c.ckpt")
+    write_checkpoint(path, {"stage": "rotate", "n": np.int64(3), "x": np.float64(0.5)}, {"a/b": np.arange(4.0)})
+    meta, arrays = read_checkpoint(path)
+    assert meta == {"stage": "rotate", "n": 3, "x": 0.5}
+    np.testing.assert_array_equal(arrays["a/b"], np.arange(4.0))
+    assert not os.path.exists(path + ".tmp")

@@ -2,15 +2,18 @@
 key, the value and what is allowed; defaults and derived values are resolved and stored."""
 
 import copy
+import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from warpdem import ConfigError
 from warpdem.engine.materials import rayleigh_time
 from warpdem.stirring.config import Scenario, schema_markdown
+from warpdem.stirring.runner import Runner
 
 BASE = {
     "beads": {"d": 2e-3, "E": 5e6},
@@ -46,6 +49,32 @@ def test_minimal_scenario_resolves_defaults():
     expect = 0.6 * (math.pi * 0.02**2 * 0.04 - math.pi * 0.00135**2 * 0.016) / (math.pi * 8e-9 / 6)
     assert r["derived"]["bead_count"] == round(expect)
     assert "stirrer.depth" in schema_markdown()
+    assert s.config.stirrer.facets == 32 and s.derived.bead_count == r["derived"]["bead_count"]  # typed access
+
+
+def test_docs_key_table_is_the_schema():
+    # docs/scenarios.md carries the table generated from the model: regenerate it with
+    # python -c "from warpdem.stirring.config import schema_markdown; print(schema_markdown())"
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    assert schema_markdown() in docs
+
+
+def test_numbers_read_by_a_yaml_1_1_loader(tmp_path):
+    # PyYAML (YAML 1.1) reads 5e6 and 2.0e-3 as strings: they are numbers in a scenario, and a
+    # true where a number belongs is refused
+    s = Scenario(_with("beads.E", "5e6"))
+    assert s.config.beads.E == 5e6
+    with pytest.raises(ConfigError) as err:
+        Scenario(_with("beads.mu", True))
+    assert "beads.mu = True: must be a number" in err.value.problems[0]
+
+
+def test_stored_scenario_round_trips_and_drops_removed_engine_keys():
+    s = Scenario(copy.deepcopy(BASE), name="t")
+    assert Scenario.from_text(s.to_text()).to_text() == s.to_text()
+    old = json.loads(s.to_text())
+    old["engine"].update(pair_once=None, pair_slots=None)  # written by a version with switchable pair walks
+    assert Scenario.from_text(json.dumps(old)).to_text() == s.to_text()
 
 
 @pytest.mark.parametrize(
@@ -90,13 +119,23 @@ def test_all_problems_at_once():
 
 def test_yaml_file_and_cli_exit_code(tmp_path):
     good = tmp_path / "s.yaml"
-    good.write_text("beads: {d: 2e-3, E: 5.0e6}\ncontainer: {diameter: 0.04, height: 0.04}\nstirrer: {length: 0.016, diameter: 0.0027, depth: 0.02}\n")
+    good.write_text(
+        "beads: {d: 2e-3, E: 5.0e6}\ncontainer: {diameter: 0.04, height: 0.04}\n"
+        "stirrer: {length: 0.016, diameter: 0.0027, depth: 0.02}\n"
+    )
     s = Scenario.from_yaml(str(good))
     assert s.resolved["beads"]["E"] == 5e6 and s.resolved["name"] == "s"  # 5.0e6 is a number, not a string
     bad = tmp_path / "bad.yaml"
-    bad.write_text("beads: {d: -2e-3, E: 5.0e6, e: 0}\ncontainer: {diameter: 0.04, height: 0.04}\nstirrer: {length: 0.016, diameter: 0.0027}\n")
-    p = subprocess.run([sys.executable, "-m", "warpdem", "run", str(bad), "-o", str(tmp_path / "x.h5"), "--device", "cpu"],
-                       capture_output=True, text=True, timeout=120)
+    bad.write_text(
+        "beads: {d: -2e-3, E: 5.0e6, e: 0}\ncontainer: {diameter: 0.04, height: 0.04}\n"
+        "stirrer: {length: 0.016, diameter: 0.0027}\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-m", "warpdem", "run", str(bad), "-o", str(tmp_path / "x.h5"), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2
     assert "beads.d = -0.002" in p.stderr and "beads.e = 0" in p.stderr and "stirrer.depth: required" in p.stderr
     assert not (tmp_path / "x.h5").exists()  # nothing simulated, nothing written
@@ -105,32 +144,34 @@ def test_yaml_file_and_cli_exit_code(tmp_path):
 def test_pour_friction_is_set_during_pouring_and_restored(tmp_path):
     # fill.mu_during_pour changes the bead-bead friction of the device tables during stages
     # 1-3 only; the settled bed and the rotation use beads.mu
-    from warpdem.stirring.runner import Runner
-
     d = copy.deepcopy(BASE)
     d["fill"] = {"mu_during_pour": 0.0}
     d["container"]["height"] = 0.03
     d["stirrer"]["depth"] = 0.015
     r = Runner(Scenario(d), str(tmp_path / "x.h5"), device="cpu")
     r.meta["stage"] = "pour_below"
-    x = r._lattice(200, 0.0015)
-    sim = r._make_sim(x, False, r._domain(float(x[:, 2].max())))
-    n = len(r.mats.materials)
-    assert sim.model.pairs.mu.numpy()[r.bead * n + r.bead] == 0.0
-    assert sim.model.pairs.mu.numpy()[r.bead * n + r.wall] == pytest.approx(0.5)
-    sim.set_pair(r.bead, r.bead, mu=r.r["beads"]["mu"])
-    assert sim.model.pairs.mu.numpy()[r.bead * n + r.bead] == pytest.approx(0.5)
+    x = r.lattice(200, 0.0015)
+    sim = r.make_sim(x, False, r.app.domain(float(x[:, 2].max())))
+    app = r.app
+    n = len(app.mats.materials)
+    assert sim.control.pairs.mu.numpy()[app.bead * n + app.bead] == 0.0
+    assert sim.control.pairs.mu.numpy()[app.bead * n + app.wall] == pytest.approx(0.5)
+    sim.set_pair(app.bead, app.bead, mu=r.cfg.beads.mu)
+    assert sim.control.pairs.mu.numpy()[app.bead * n + app.bead] == pytest.approx(0.5)
     with pytest.raises(ConfigError):
-        sim.set_pair(r.bead, r.bead, mu=-1.0)
+        sim.set_pair(app.bead, app.bead, mu=-1.0)
 
 
-SHIPPED = sorted((__import__("pathlib").Path(__file__).resolve().parents[1] / "scenarios").glob("*/*.yaml"))
+# scenario files; *.sweep.yaml are sweep files (a base scenario and its points: docs/sweep.md)
+SHIPPED = sorted(
+    p for p in (Path(__file__).resolve().parents[1] / "scenarios").glob("*/*.yaml") if not p.name.endswith(".sweep.yaml")
+)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[f"{p.parent.name}/{p.stem}" for p in SHIPPED])
 def test_shipped_scenarios_validate(path):
-    # every scenario in scenarios/ passes validation, and its name is its file's stem: the GPU
-    # study (scenarios/study/run_gpu.sh) and the reduced results in results/ go by that name
+    # every scenario in scenarios/ passes validation, and its name is its file's stem: outputs
+    # and the reduced results in results/ go by that name (the study's sweep files name their points)
     scn = Scenario.from_yaml(str(path))
     assert scn.resolved["name"] == path.stem
     assert scn.resolved["derived"]["bead_count"] > 0

@@ -11,10 +11,12 @@ import os
 
 import numpy as np
 import pytest
+import yaml
 
 import warpdem as wd
-from warpdem.stirring.runner import Runner
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.stirring.config import Scenario
+from warpdem.stirring.runner import Runner
 
 LAMBDA = 50.0
 
@@ -29,11 +31,15 @@ def _few_beads(device, lam):
     w = mats.add(wd.Material("w", math.inf, 0.3))
     mats.set_pair(p, p, e=0.5, mu=0.3)
     mats.set_pair(p, w, e=0.5, mu=0.3)
-    b = wd.ModelBuilder(mats, gravity=(0.0, 0.0, -9.81 * lam))
+    b = wd.ModelBuilder(mats, gravity=(0.0, 0.0, -STANDARD_GRAVITY * lam))
     s = math.sqrt(lam)
-    b.add_particles(np.array([[0.0, 0.0, 1.5 * d], [1.05 * d, 0.3 * d, 1.6 * d], [5 * d, 0.0, 0.5 * d - 1e-6]]), 0.5 * d, p,
-                    v=np.array([[0.5, 0.0, -0.1], [-0.5, 0.1, -0.2], [0.0, 0.0, 0.0]]) * s,
-                    w=np.array([[0.0, 0.0, 200.0], [50.0, 0.0, 0.0], [0.0, 0.0, 0.0]]) * s)
+    b.add_particles(
+        np.array([[0.0, 0.0, 1.5 * d], [1.05 * d, 0.3 * d, 1.6 * d], [5 * d, 0.0, 0.5 * d - 1e-6]]),
+        0.5 * d,
+        p,
+        v=np.array([[0.5, 0.0, -0.1], [-0.5, 0.1, -0.2], [0.0, 0.0, 0.0]]) * s,
+        w=np.array([[0.0, 0.0, 200.0], [50.0, 0.0, 0.0], [0.0, 0.0, 0.0]]) * s,
+    )
     b.add_plane((0, 0, 0), (0, 0, 1), w)
     dt = 0.05 * wd.rayleigh_time(0.5 * d, 2500.0, 1e7, 0.3) / s
     return wd.Simulation(b.finalize(device), dt=dt, config=wd.SimulationConfig(damping=0.0))
@@ -72,7 +78,7 @@ def test_set_material_and_gravity_give_the_scaled_system(device):
     a = _few_beads(device, 1.0)
     for k in range(2):
         a.set_material(k, E=a.model.materials.materials[k].E * LAMBDA)
-    a.set_gravity((0.0, 0.0, -9.81 * LAMBDA))
+    a.set_gravity((0.0, 0.0, -STANDARD_GRAVITY * LAMBDA))
     a.set_dt(built.dt.numpy()[0])
     st = a.get_state()
     s = np.float32(math.sqrt(LAMBDA))
@@ -109,8 +115,6 @@ def test_gravity_and_material_setters_reach_a_captured_graph(device):
 @pytest.fixture(scope="module")
 def stiffened(tmp_path_factory, device):
     """scenarios/small/tiny.yaml filled at E / 20 and stiffened, stopped before rotating."""
-    import yaml
-
     with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scenarios", "small", "tiny.yaml")) as fh:
         data = yaml.safe_load(fh)
     data["beads"]["E"] = 1e8
@@ -118,16 +122,13 @@ def stiffened(tmp_path_factory, device):
     path = tmp_path_factory.mktemp("stiffen") / "tiny_stiff.yaml"
     path.write_text(yaml.safe_dump(data))
     run = Runner(Scenario.from_yaml(str(path)), str(path.with_suffix(".h5")), device=device)
-    run._write_header()
+    run.write_header()
     out = {}
     for stage in ("pour_below", "place_cylinder", "pour_above", "settle"):
-        run.meta["stage"] = stage
-        run.meta["entered"] = False
-        getattr(run, "_stage_" + stage)()
+        run.run_stage(stage)
     out["soft_overlap"] = _median_overlap(run.sim)
     out["soft_x"] = run.sim.positions()
-    run.meta.update(stage="stiffen", entered=False)
-    run._stage_stiffen()
+    run.run_stage("stiffen")
     out["stiff_overlap"] = _median_overlap(run.sim)
     out["run"] = run
     return out
@@ -147,9 +148,9 @@ def test_stiffen_stage_reaches_the_stiff_equilibrium(stiffened):
     sim = run.sim
     lam = 1e8 / 5e6
     # material and step restored, gravity back to g
-    assert sim.model.materials.materials[run.bead].E == 1e8
-    assert sim.dt.numpy()[0] == pytest.approx(run.der["dt"])
-    assert sim.gravity[2] == pytest.approx(-9.81, rel=1e-6)
+    assert sim.model.materials.materials[run.app.bead].E == 1e8
+    assert sim.dt.numpy()[0] == pytest.approx(run.der.dt)
+    assert sim.gravity[2] == pytest.approx(-STANDARD_GRAVITY, rel=1e-6)
     # static Hertz overlaps under the same loads scale as E^(-2/3): delta_stiff / delta_soft = lambda^(-2/3)
     # = 0.1357 (measured on the median overlap: 0.148; tolerance 15 %: contacts rearrange while
     # gravity is lowered, and the side wall ends up pulling the bed down with 0.15 W, so the
@@ -159,11 +160,11 @@ def test_stiffen_stage_reaches_the_stiff_equilibrium(stiffened):
     # equilibrium: floor + wall carry the weight of the beads (the stirrer is at rest and carries
     # part of it too) to 1 %, and the packing is at rest
     n = sim.model.particle_count
-    weight = float(sim.model.particle_mass_host.sum()) * 9.81
+    weight = float(sim.model.particle_mass_host.sum()) * STANDARD_GRAVITY
     fz_mesh = sim.mesh_force_torque(0)[0][2]
     support = -sim.wall_forces()[:, 2].sum() - fz_mesh
     assert support == pytest.approx(weight, rel=0.01)
-    assert sim.kinetic_energy() / n < run.der["settle_ke_per_bead"]
+    assert sim.kinetic_energy() / n < run.der.settle_ke_per_bead
     # the beads barely moved: the stiff bed expanded by the difference of the overlaps (< 0.05 d)
     disp = np.linalg.norm(sim.positions() - stiffened["soft_x"], axis=1)
     assert np.median(disp) < 0.05 * run.d

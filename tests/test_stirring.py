@@ -6,6 +6,7 @@ import os
 import pytest
 
 from warpdem.stirring.config import Scenario
+from warpdem.stirring.runner import run_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -19,6 +20,6 @@ def test_drag_drops_after_the_first_half_turn(tmp_path):
     # is asserted. The stirrer torque balances the torque the beads
     # pass to the container (angular momentum balance, tested in test_run.py).
     scn = Scenario.from_yaml(os.path.join(ROOT, "scenarios", "small", "stir_deep.yaml"))
-    summary = scn.run(str(tmp_path / "deep.h5"), device="cpu")
+    summary = run_scenario(scn, str(tmp_path / "deep.h5"), device="cpu")
     assert summary["packing_fraction"] > 0.58  # the frictionless pour gives a dense bed
     assert summary["drag_first_half_turn"] > 1.3 * summary["drag_stationary"] > 0

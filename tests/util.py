@@ -41,7 +41,9 @@ def add_box(builder, half, wall_material):
             builder.add_plane(-half * nrm, nrm, wall_material)
 
 
-def box_column(device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None, lift=0.0, extra=None):
+def box_column(
+    device, n_side=5, layers=12, d=2e-3, E=1e7, e=0.3, mu=0.5, mu_wall=0.3, seed=0, config=None, dt=None, lift=0.0, extra=None
+):
     """Beads on a jittered lattice above the floor of a square box (4 planes + floor, all
     frictional walls), ready to be poured; the lattice raised by `lift` [m], and
     extra(builder, wall_material, half) adds to the model before it is finalised. Returns
@@ -77,6 +79,7 @@ def beads_on_turntable(device, check_every=100, **cfg):
     def turntable(b, wall, half):
         b.add_mesh(wd.disc(half, 48), wall, pivot=(0, 0, lift), axis=(0, 0, 1), omega=20.0)
 
-    sim, _, _ = box_column(device, n_side=6, layers=6, seed=3, lift=lift, extra=turntable,
-                           config=wd.SimulationConfig(check_every=check_every, **cfg))
+    sim, _, _ = box_column(
+        device, n_side=6, layers=6, seed=3, lift=lift, extra=turntable, config=wd.SimulationConfig(check_every=check_every, **cfg)
+    )
     return sim

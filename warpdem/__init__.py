@@ -16,15 +16,58 @@ if _ilu.find_spec("warpdem.kernels") is None:  # pragma: no cover - depends on h
     _sys.modules["warpdem.kernels"] = _mod
     _spec.loader.exec_module(_mod)
 
-from .errors import ConfigError, SimulationError  # noqa: E402
 from .engine import (  # noqa: E402
-    Material, MaterialTable, Model, ModelBuilder, Simulation, SimulationConfig, State, TriMesh, capped_cylinder,
-    cylinder_container, disc, hertz_coefficients, load_mesh, rayleigh_time, rectangle,
+    STANDARD_GRAVITY,
+    Material,
+    MaterialTable,
+    Model,
+    ModelBuilder,
+    Simulation,
+    SimulationConfig,
+    State,
+    TriMesh,
+    capped_cylinder,
+    cylinder_container,
+    disc,
+    hertz_coefficients,
+    load_mesh,
+    rayleigh_time,
+    rectangle,
 )
-from .stirring.config import Scenario  # noqa: E402
+from .errors import ConfigError, SimulationError  # noqa: E402
+
+# The experiment layer needs pydantic, PyYAML and h5py; the engine needs warp and numpy alone,
+# so these two names load their modules on first use.
+_LAZY = {"Scenario": "warpdem.stirring.config", "run_scenario": "warpdem.stirring.runner"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib  # noqa: PLC0415  (stdlib; only on first use of a lazy name)
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'warpdem' has no attribute {name!r}")
+
 
 __all__ = [
-    "ConfigError", "SimulationError", "Material", "MaterialTable", "hertz_coefficients", "rayleigh_time",
-    "TriMesh", "capped_cylinder", "cylinder_container", "disc", "load_mesh", "rectangle",
-    "Model", "ModelBuilder", "Scenario", "Simulation", "SimulationConfig", "State",
+    "STANDARD_GRAVITY",
+    "ConfigError",
+    "SimulationError",
+    "Material",
+    "MaterialTable",
+    "hertz_coefficients",
+    "rayleigh_time",
+    "TriMesh",
+    "capped_cylinder",
+    "cylinder_container",
+    "disc",
+    "load_mesh",
+    "rectangle",
+    "Model",
+    "ModelBuilder",
+    "Scenario",
+    "Simulation",
+    "SimulationConfig",
+    "State",
+    "run_scenario",
 ]

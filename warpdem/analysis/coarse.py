@@ -1,4 +1,4 @@
-"""Coarse graining of DEM snapshots (physics.md 5): contact stress, volume fraction, pressure
+"""Coarse graining of DEM snapshots (docs/physics.md, section 5): contact stress, volume fraction, pressure
 and kinetic stress on a grid, with a top-hat averaging sphere of radius R.
 
     from warpdem.analysis.coarse import Grid, coarse_grain, from_snapshot
@@ -22,10 +22,22 @@ import math
 import numpy as np
 import warp as wp
 
+from warpdem.engine.mesh import mesh_distance
 from warpdem.kernels import coarse as _k
 
-__all__ = ["Grid", "coarse_grain", "contact_stress", "volume_fraction", "kinetic_stress", "principal_stresses",
-           "rotate_to_frame", "rotation_z", "from_snapshot", "validity_mask", "mesh_distance", "mesh_winding_number"]
+__all__ = [
+    "Grid",
+    "coarse_grain",
+    "contact_stress",
+    "volume_fraction",
+    "kinetic_stress",
+    "principal_stresses",
+    "rotate_to_frame",
+    "rotation_z",
+    "from_snapshot",
+    "validity_mask",
+    "mesh_winding_number",
+]
 
 
 class Grid:
@@ -95,9 +107,12 @@ def contact_stress(positions, contacts, grid, R, device="cpu") -> np.ndarray:
         raise ValueError("contacts: id_i, force and branch must have the same length")
     out = wp.zeros(len(pts), dtype=wp.mat33d, device=device)
     if len(pts) and len(ids):
-        wp.launch(_k.contact_stress_grid, dim=len(pts),
-                  inputs=[_vec(pts, device), _vec(x[ids], device), _vec(branch, device), _vec(force, device), float(R), out],
-                  device=device)
+        wp.launch(
+            _k.contact_stress_grid,
+            dim=len(pts),
+            inputs=[_vec(pts, device), _vec(x[ids], device), _vec(branch, device), _vec(force, device), float(R), out],
+            device=device,
+        )
     return out.numpy().reshape(-1, 3, 3)
 
 
@@ -108,7 +123,12 @@ def volume_fraction(positions, radius, grid, R, device="cpu") -> np.ndarray:
     r = np.broadcast_to(np.asarray(radius, dtype=np.float64), (len(x),))
     out = wp.zeros(len(pts), dtype=wp.float64, device=device)
     if len(pts) and len(x):
-        wp.launch(_k.volume_fraction_grid, dim=len(pts), inputs=[_vec(pts, device), _vec(x, device), _f64(r, device), float(R), out], device=device)
+        wp.launch(
+            _k.volume_fraction_grid,
+            dim=len(pts),
+            inputs=[_vec(pts, device), _vec(x, device), _f64(r, device), float(R), out],
+            device=device,
+        )
     return out.numpy()
 
 
@@ -123,13 +143,27 @@ def kinetic_stress(positions, radius, velocities, mass, grid, R, device="cpu"):
     s = wp.zeros(len(pts), dtype=wp.mat33d, device=device)
     u = wp.zeros(len(pts), dtype=wp.vec3d, device=device)
     if len(pts) and len(x):
-        wp.launch(_k.kinetic_stress_grid, dim=len(pts),
-                  inputs=[_vec(pts, device), _vec(x, device), _f64(r, device), _vec(velocities, device), _f64(m, device), float(R), u, s],
-                  device=device)
+        wp.launch(
+            _k.kinetic_stress_grid,
+            dim=len(pts),
+            inputs=[
+                _vec(pts, device),
+                _vec(x, device),
+                _f64(r, device),
+                _vec(velocities, device),
+                _f64(m, device),
+                float(R),
+                u,
+                s,
+            ],
+            device=device,
+        )
     return s.numpy().reshape(-1, 3, 3), u.numpy().reshape(-1, 3)
 
 
-def coarse_grain(positions, radius, contacts, grid, R, device="cpu", container=None, stirrer=None, velocities=None, mass=None) -> dict:
+def coarse_grain(
+    positions, radius, contacts, grid, R, device="cpu", container=None, stirrer=None, velocities=None, mass=None
+) -> dict:
     """Coarse-grained fields at the points of `grid` (a Grid or a (P, 3) array) with an
     averaging sphere of radius R [m].
 
@@ -200,39 +234,6 @@ def _is_closed(triangles) -> bool:
     return bool(len(counts)) and bool(np.all(counts == 2))
 
 
-def _segment_distance(p, a, b):
-    """|p - closest point of segment ab|; p (P, 1, 3), a, b (1, T, 3)."""
-    ab = b - a
-    t = np.einsum("ptk,ptk->pt", p - a, np.broadcast_to(ab, (p.shape[0],) + ab.shape[1:]))
-    den = np.einsum("tk,tk->t", ab[0], ab[0])
-    t = np.clip(t / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-
-
-def mesh_distance(points, vertices, triangles, chunk=256) -> np.ndarray:
-    """Unsigned distance (P,) from each point to a triangle mesh's surface [m]."""
-    pts = _points(points)
-    v = np.asarray(vertices, dtype=np.float64)
-    t = np.asarray(triangles, dtype=np.int64)
-    a, b, c = v[t[:, 0]][None], v[t[:, 1]][None], v[t[:, 2]][None]
-    n = np.cross(b - a, c - a)
-    nn = np.linalg.norm(n, axis=-1)
-    unit = n / np.where(nn > 0, nn, 1.0)[..., None]
-    out = np.empty(len(pts))
-    for s in range(0, len(pts), chunk):
-        p = pts[s:s + chunk, None, :]
-        h = np.einsum("ptk,ptk->pt", p - a, np.broadcast_to(unit, (p.shape[0],) + unit.shape[1:]))
-        q = p - h[..., None] * unit  # projection on the plane
-        # inside test of the projection: same side of the three edges as the normal
-        inside = np.broadcast_to(nn > 0, h.shape).copy()
-        for e0, e1 in ((a, b), (b, c), (c, a)):
-            inside &= np.einsum("ptk,ptk->pt", np.cross(e1 - e0, q - e0), np.broadcast_to(n, q.shape)) >= 0
-        d = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
-        d = np.where(inside, np.abs(h), d)
-        out[s:s + chunk] = d.min(axis=1)
-    return out
-
-
 def mesh_winding_number(points, vertices, triangles, chunk=256) -> np.ndarray:
     """Generalised winding number (P,) of a triangle mesh about each point (Van Oosterom and
     Strackee's solid angle): +-1 inside a closed mesh (sign from its orientation), 0 outside."""
@@ -241,12 +242,17 @@ def mesh_winding_number(points, vertices, triangles, chunk=256) -> np.ndarray:
     t = np.asarray(triangles, dtype=np.int64)
     out = np.empty(len(pts))
     for s in range(0, len(pts), chunk):
-        p = pts[s:s + chunk, None, :]
+        p = pts[s : s + chunk, None, :]
         A, B, C = v[t[:, 0]][None] - p, v[t[:, 1]][None] - p, v[t[:, 2]][None] - p
         la, lb, lc = (np.linalg.norm(X, axis=-1) for X in (A, B, C))
         num = np.einsum("ptk,ptk->pt", A, np.cross(B, C))
-        den = la * lb * lc + np.einsum("ptk,ptk->pt", A, B) * lc + np.einsum("ptk,ptk->pt", A, C) * lb + np.einsum("ptk,ptk->pt", B, C) * la
-        out[s:s + chunk] = (2.0 * np.arctan2(num, den)).sum(axis=1) / (4.0 * math.pi)
+        den = (
+            la * lb * lc
+            + np.einsum("ptk,ptk->pt", A, B) * lc
+            + np.einsum("ptk,ptk->pt", A, C) * lb
+            + np.einsum("ptk,ptk->pt", B, C) * la
+        )
+        out[s : s + chunk] = (2.0 * np.arctan2(num, den)).sum(axis=1) / (4.0 * math.pi)
     return out
 
 
@@ -273,7 +279,7 @@ def rotation_z(angle) -> np.ndarray:
 
 
 def rotate_to_frame(points, tensors, angle, axis_point=(0.0, 0.0, 0.0)):
-    """Points and tensors in the frame rotating with the stirrer (physics.md 5):
+    """Points and tensors in the frame rotating with the stirrer (docs/physics.md, section 5):
     x' = Q^T (x - x_axis), sigma' = Q^T sigma Q, Q the rotation by `angle` [rad] about the
     vertical axis through axis_point. tensors may be None. Returns (points', tensors')."""
     Q = rotation_z(float(angle))

@@ -18,12 +18,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 
 import numpy as np
 
 from warpdem.analysis.coarse import Grid, coarse_grain, from_snapshot, principal_stresses, rotation_z
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
+from warpdem.io.output import open_output
+from warpdem.io.vtk import write_image_vti
 
 
 def parse_window(text: str, turns_total: float, stationary_turns: float) -> tuple[float, float, str]:
@@ -94,12 +98,18 @@ def _frame(x, contacts, stirrer_vertices, angle, rotating):
     return x @ qt.T, c, sv
 
 
-def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10, 40), radius="2d", device="cpu", log=print,
-            vti: bool = True) -> dict:
+def analyze(
+    path: str,
+    window="stationary",
+    frame="rotating",
+    grid_shape=(10, 10, 40),
+    radius="2d",
+    device="cpu",
+    log=print,
+    vti: bool = True,
+) -> dict:
     """Average the snapshots of `path` in `window` and write analysis/<window>_<frame>/, and
     (vti) the fields as `<path without .h5>_<window>_<frame>.vti` for ParaView."""
-    from warpdem.stirring.runner import open_output  # noqa: PLC0415
-
     if frame not in ("rotating", "lab"):
         raise ConfigError([f"--frame = {frame!r}: allowed: rotating, lab"])
     with open_output(path, "a") as h:
@@ -140,7 +150,9 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
             m = scn["beads"]["density"] * math.pi * d**3 / 6
             above = x[:, 2] > za
             wall = (c["kind"] == 1) & (c["id_j"] == 1) & above[c["id_i"]]
-            wall_fraction.append(float(c["force"][wall, 2].sum() / (m * 9.81 * above.sum())) if above.any() else float("nan"))
+            wall_fraction.append(
+                float(c["force"][wall, 2].sum() / (m * STANDARD_GRAVITY * above.sum())) if above.any() else float("nan")
+            )
         n = len(chosen)
         stress = acc["stress"] / n
         P = acc["pressure"] / n
@@ -153,10 +165,20 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
         zd = z_drop(zline, Pl, vl, za, D, zs, R)
         first_above = np.nonzero(vl & (zline > za + 0.5 * D))[0]
         p_cyl = float(Pl[first_above[0]]) if len(first_above) else float("nan")
-        out = {"window": wname, "frame": frame, "snapshots": n, "turns_from": t0, "turns_to": t1, "radius": R,
-               "z_drop": zd, "bubble_size": zd - za, "bubble_size_over_L": (zd - za) / L,
-               "pressure_above_stirrer": p_cyl, "pressure_scale_rho_g_L": scn["beads"]["density"] * 9.81 * L,
-               "wall_weight_fraction": float(np.nanmean(wall_fraction))}
+        out = {
+            "window": wname,
+            "frame": frame,
+            "snapshots": n,
+            "turns_from": t0,
+            "turns_to": t1,
+            "radius": R,
+            "z_drop": zd,
+            "bubble_size": zd - za,
+            "bubble_size_over_L": (zd - za) / L,
+            "pressure_above_stirrer": p_cyl,
+            "pressure_scale_rho_g_L": scn["beads"]["density"] * STANDARD_GRAVITY * L,
+            "wall_weight_fraction": float(np.nanmean(wall_fraction)),
+        }
         gname = f"analysis/{wname}_{frame}"
         if gname in h:
             del h[gname]
@@ -178,19 +200,30 @@ def analyze(path: str, window="stationary", frame="rotating", grid_shape=(10, 10
         a.create_dataset("volume_fraction", data=phil)
         a.create_dataset("valid", data=vl)
     if vti:
-        import os  # noqa: PLC0415
-
-        from warpdem.viz.vtk import write_image_vti  # noqa: PLC0415
-
         vti_path = f"{os.path.splitext(path)[0]}_{wname}_{frame}.vti"
-        write_image_vti(vti_path, grid.points[0], grid.cell, grid.shape,
-                        {"pressure": grid.reshape(P[:ng]), "volume_fraction": grid.reshape(phi[:ng]), "valid": grid.reshape(valid[:ng]),
-                         "stress": grid.reshape(stress[:ng]), "major_direction": grid.reshape(vec[:, :, 0])})
+        write_image_vti(
+            vti_path,
+            grid.points[0],
+            grid.cell,
+            grid.shape,
+            {
+                "pressure": grid.reshape(P[:ng]),
+                "volume_fraction": grid.reshape(phi[:ng]),
+                "valid": grid.reshape(valid[:ng]),
+                "stress": grid.reshape(stress[:ng]),
+                "major_direction": grid.reshape(vec[:, :, 0]),
+            },
+        )
         out["vti"] = vti_path
-    drop = (f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L)" if math.isfinite(out["bubble_size"])
-            else f"no pressure minimum above the stirrer (none deeper than {Z_DROP_MIN_PROMINENCE:.0%} of the axis profile's maximum)")
-    log(f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
+    drop = (
+        f"z_drop - h_axis = {out['bubble_size']:.4g} m ({out['bubble_size_over_L']:.2f} L)"
+        if math.isfinite(out["bubble_size"])
+        else f"no pressure minimum above the stirrer (none deeper than {Z_DROP_MIN_PROMINENCE:.0%} of the axis profile's maximum)"
+    )
+    log(
+        f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
         f"{drop}, pressure above the stirrer "
         f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "
-        f"of the weight above the axis")
+        f"of the weight above the axis"
+    )
     return out

@@ -2,8 +2,8 @@
 
 A `Material` holds the bulk properties of one solid (E [Pa], nu [-], density [kg/m3]); a
 `MaterialTable` holds the materials and the per-pair collision properties (restitution e,
-friction mu), validated here and packed into the device tables of `kernels.dem.PairMaterial`.
-Effective properties follow LIGGGHTS `model hertz tangential history` (physics.md section 2).
+friction mu), validated here and packed into the device tables of `kernels.types.PairMaterial`.
+Effective properties follow LIGGGHTS `model hertz tangential history` (docs/physics.md section 2).
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import numpy as np
 
 from warpdem.errors import ConfigError
 
+# [m/s2]: the g of the model's default gravity and of the scenarios
+STANDARD_GRAVITY = 9.81
 # Allowed ranges, shared with the scenario schema so that both give the same message.
 RANGES = {
     "E": (1e5, 1e13, "Pa"),
@@ -80,7 +82,7 @@ def effective_moduli(a: Material, b: Material) -> tuple[float, float]:
 def hertz_coefficients(y_eff: float, g_eff: float, beta: float, r_eff: float, m_eff: float) -> dict:
     """Overlap-scaled coefficients of the contact law, the quantities of the paper's Table I:
     k_n* = k_n/sqrt(delta) [N m^-3/2], k_t* = k_t/sqrt(delta), gamma_n* = gamma_n/delta^(1/4)
-    [kg s^-1 m^-1/4], gamma_t* likewise (LIGGGHTS definitions, physics.md section 2)."""
+    [kg s^-1 m^-1/4], gamma_t* likewise (LIGGGHTS definitions, docs/physics.md section 2)."""
     root_r = math.sqrt(r_eff)
     kn = 4.0 / 3.0 * y_eff * root_r
     sn = 2.0 * y_eff * root_r
@@ -165,7 +167,9 @@ class MaterialTable:
         ia, ib = self.index(a), self.index(b)
         key = (min(ia, ib), max(ia, ib))
         if key not in self._pairs:
-            raise ConfigError([f"pair ({self.materials[ia].name}, {self.materials[ib].name}): e and mu are not set; call set_pair"])
+            raise ConfigError(
+                [f"pair ({self.materials[ia].name}, {self.materials[ib].name}): e and mu are not set; call set_pair"]
+            )
         return self._pairs[key]
 
     def effective(self, a, b) -> dict:

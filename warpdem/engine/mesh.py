@@ -146,7 +146,15 @@ def _frame(axis):
     return a, u, v
 
 
-def capped_cylinder(radius: float, length: float, n_around: int = 32, n_along: int = 12, center=(0.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), name="cylinder") -> TriMesh:
+def capped_cylinder(
+    radius: float,
+    length: float,
+    n_around: int = 32,
+    n_along: int = 12,
+    center=(0.0, 0.0, 0.0),
+    axis=(1.0, 0.0, 0.0),
+    name="cylinder",
+) -> TriMesh:
     """Closed cylinder of `radius` and `length` [m] about `axis` through `center`: n_around
     facets on the perimeter, n_along segments along, fan-triangulated caps.
     Triangles: 2 n_around n_along + 2 n_around (832 for the paper's 32 x 12)."""
@@ -176,10 +184,21 @@ def capped_cylinder(radius: float, length: float, n_around: int = 32, n_along: i
     return TriMesh(verts, np.array(tris), name)
 
 
-def cylinder_container(radius: float, height: float, n_around: int = 64, n_along: int = 1, bottom: bool = True, top: bool = False, base_center=(0.0, 0.0, 0.0), name="container") -> TriMesh:
+def cylinder_container(
+    radius: float,
+    height: float,
+    n_around: int = 64,
+    n_along: int = 1,
+    bottom: bool = True,
+    top: bool = False,
+    base_center=(0.0, 0.0, 0.0),
+    name="container",
+) -> TriMesh:
     """Vertical cylindrical container [m]: side wall from z = base to base + height, with an
     optional flat bottom and top (fan-triangulated). Normals point into the container."""
-    m = capped_cylinder(radius, height, n_around, n_along, center=np.asarray(base_center) + [0, 0, 0.5 * height], axis=(0, 0, 1), name=name)
+    m = capped_cylinder(
+        radius, height, n_around, n_along, center=np.asarray(base_center) + [0, 0, 0.5 * height], axis=(0, 0, 1), name=name
+    )
     n_side = 2 * n_around * n_along
     tris = m.triangles
     keep = list(range(n_side))
@@ -241,3 +260,37 @@ def load_mesh(path, scale: float = 1.0, name: str | None = None) -> TriMesh:
         raise ImportError("load_mesh needs trimesh: pip install trimesh") from exc
     m = trimesh.load(path, force="mesh", process=True)
     return TriMesh(np.asarray(m.vertices) * scale, np.asarray(m.faces), name or str(path))
+
+
+def _segment_distance(p, a, b):
+    """|p - closest point of segment ab|; p (P, 1, 3), a, b (1, T, 3)."""
+    ab = b - a
+    t = np.einsum("ptk,ptk->pt", p - a, np.broadcast_to(ab, (p.shape[0],) + ab.shape[1:]))
+    den = np.einsum("tk,tk->t", ab[0], ab[0])
+    t = np.clip(t / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def mesh_distance(points, vertices, triangles, chunk=256) -> np.ndarray:
+    """Unsigned distance (P,) from each point (P, 3) [m] to a triangle mesh's surface [m]
+    (`points` may also be an object with a `points` attribute, such as an analysis grid)."""
+    pts = np.ascontiguousarray(np.asarray(getattr(points, "points", points), dtype=np.float64).reshape(-1, 3))
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    a, b, c = v[t[:, 0]][None], v[t[:, 1]][None], v[t[:, 2]][None]
+    n = np.cross(b - a, c - a)
+    nn = np.linalg.norm(n, axis=-1)
+    unit = n / np.where(nn > 0, nn, 1.0)[..., None]
+    out = np.empty(len(pts))
+    for s in range(0, len(pts), chunk):
+        p = pts[s : s + chunk, None, :]
+        h = np.einsum("ptk,ptk->pt", p - a, np.broadcast_to(unit, (p.shape[0],) + unit.shape[1:]))
+        q = p - h[..., None] * unit  # projection on the plane
+        # inside test of the projection: same side of the three edges as the normal
+        inside = np.broadcast_to(nn > 0, h.shape).copy()
+        for e0, e1 in ((a, b), (b, c), (c, a)):
+            inside &= np.einsum("ptk,ptk->pt", np.cross(e1 - e0, q - e0), np.broadcast_to(n, q.shape)) >= 0
+        d = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
+        d = np.where(inside, np.abs(h), d)
+        out[s : s + chunk] = d.min(axis=1)
+    return out

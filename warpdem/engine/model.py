@@ -8,9 +8,10 @@
     model = b.finalize("cpu")
 
 The `Model` holds what does not change in time (radius, mass, material, mesh geometry in its
-reference pose, wall geometry, pair tables). Per-particle arrays are kept in storage order,
-which the simulation re-sorts along the cell grid at neighbour-list rebuilds; `particle_id`
-maps a storage slot to the persistent id the user was given by `add_particle`.
+reference pose, wall geometry) and the initial values of what does (positions, velocities,
+gravity, mesh motion); it is not changed after `finalize()`. Per-particle arrays are in
+persistent-id order (the id `add_particle` returned); the simulation's `State` keeps the
+storage-order copies it re-sorts along the cell grid.
 """
 
 from __future__ import annotations
@@ -20,11 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from warpdem.errors import ConfigError
-from warpdem.engine.materials import MaterialTable
+from warpdem.engine.materials import STANDARD_GRAVITY, MaterialTable
 from warpdem.engine.mesh import TriMesh
-
-WALL_KINDS = {"plane": 0, "cylinder_inside": 1, "cylinder_outside": 2}
+from warpdem.errors import ConfigError
+from warpdem.kernels.types import WallKind, radius_t
 
 
 @dataclass
@@ -49,7 +49,7 @@ class _Mesh:
 class ModelBuilder:
     """Collects particles, walls and meshes on the host, validates them, and builds a `Model`."""
 
-    def __init__(self, materials: MaterialTable, gravity=(0.0, 0.0, -9.81)):
+    def __init__(self, materials: MaterialTable, gravity=(0.0, 0.0, -STANDARD_GRAVITY)):
         self.materials = materials
         self.gravity = tuple(float(g) for g in gravity)
         self._x: list[np.ndarray] = []
@@ -98,7 +98,9 @@ class ModelBuilder:
         n = np.asarray(normal, dtype=np.float64)
         if not np.linalg.norm(n) > 0:
             raise ConfigError([f"plane normal = {list(normal)}: must be a non-zero vector"])
-        self.walls.append(_Wall(WALL_KINDS["plane"], np.asarray(point, dtype=np.float64), n / np.linalg.norm(n), 0.0, self.materials.index(material)))
+        self.walls.append(
+            _Wall(WallKind.PLANE, np.asarray(point, dtype=np.float64), n / np.linalg.norm(n), 0.0, self.materials.index(material))
+        )
         return len(self.walls) - 1
 
     def add_cylinder_wall(self, point, axis, radius, material, inside=True) -> int:
@@ -107,11 +109,15 @@ class ModelBuilder:
         a = np.asarray(axis, dtype=np.float64)
         if not np.linalg.norm(a) > 0 or not radius > 0:
             raise ConfigError([f"cylinder wall: axis = {list(axis)} must be non-zero and radius = {radius} > 0 [m]"])
-        kind = WALL_KINDS["cylinder_inside" if inside else "cylinder_outside"]
-        self.walls.append(_Wall(kind, np.asarray(point, dtype=np.float64), a / np.linalg.norm(a), float(radius), self.materials.index(material)))
+        kind = WallKind.CYLINDER_INSIDE if inside else WallKind.CYLINDER_OUTSIDE
+        self.walls.append(
+            _Wall(kind, np.asarray(point, dtype=np.float64), a / np.linalg.norm(a), float(radius), self.materials.index(material))
+        )
         return len(self.walls) - 1
 
-    def add_mesh(self, mesh: TriMesh, material, pivot=None, axis=(0.0, 0.0, 1.0), omega: float = 0.0, velocity=(0.0, 0.0, 0.0)) -> int:
+    def add_mesh(
+        self, mesh: TriMesh, material, pivot=None, axis=(0.0, 0.0, 1.0), omega: float = 0.0, velocity=(0.0, 0.0, 0.0)
+    ) -> int:
         """Add a triangle mesh moving rigidly: rotation at `omega` [rad/s] about `axis` through
         `pivot` [m] (default: the vertex centroid), plus translation at `velocity` [m/s].
         omega and velocity can be changed during the run (`Simulation.set_mesh_motion`)."""
@@ -119,7 +125,16 @@ class ModelBuilder:
         if not np.linalg.norm(a) > 0:
             raise ConfigError([f"mesh '{mesh.name}' axis = {list(axis)}: must be a non-zero vector"])
         p = mesh.vertices.mean(axis=0) if pivot is None else np.asarray(pivot, dtype=np.float64)
-        self.meshes.append(_Mesh(mesh, self.materials.index(material), p, a / np.linalg.norm(a), float(omega), np.asarray(velocity, dtype=np.float64)))
+        self.meshes.append(
+            _Mesh(
+                mesh,
+                self.materials.index(material),
+                p,
+                a / np.linalg.norm(a),
+                float(omega),
+                np.asarray(velocity, dtype=np.float64),
+            )
+        )
         return len(self.meshes) - 1
 
     def finalize(self, device=None) -> "Model":
@@ -144,14 +159,15 @@ def _arr(a, dtype, device):
 
 
 class Model:
-    """Static device arrays (SI units). Built by `ModelBuilder.finalize`."""
+    """Static device arrays (SI units), per particle in persistent-id order. Built by
+    `ModelBuilder.finalize`; `materials` is the MaterialTable it was built with (the
+    simulation's Control updates it with set_material / set_pair)."""
 
     def __init__(self, b: ModelBuilder, device=None):
         device = wp.get_device(device)
         self.device = device
         self.materials = b.materials
-        # a device array, so that a captured graph sees set_gravity (the fill's stiffening ramp)
-        self.gravity = wp.array([wp.vec3(*b.gravity)], dtype=wp.vec3, device=device)
+        self.initial_gravity = np.array(b.gravity, dtype=np.float64)  # [m/s2]; Control.gravity follows it
         x = np.concatenate(b._x)
         r = np.concatenate(b._r)
         mat = np.concatenate(b._mat)
@@ -168,14 +184,10 @@ class Model:
         self.initial_w = np.concatenate(b._w)
         self.particle_mass_host = mass  # by persistent id [kg]
         self.particle_radius_host = r  # by persistent id [m]
-        self.particle_radius = _arr(r.astype(np.float32), float, device)
+        self.particle_radius = _arr(r.astype(wp.dtype_to_numpy(radius_t)), radius_t, device)
         self.particle_inv_mass = _arr(inv_mass.astype(np.float32), float, device)
         self.particle_inv_inertia = _arr(inv_inertia.astype(np.float32), float, device)
         self.particle_material = _arr(mat, wp.int32, device)
-        self.particle_id = _arr(np.arange(n, dtype=np.int32), wp.int32, device)
-
-        tables = b.materials.tables()
-        self.pairs = _pair_struct(tables, len(b.materials.materials), device)
 
         walls = b.walls
         self.wall_count = len(walls)
@@ -187,6 +199,17 @@ class Model:
         self.walls_host = walls
 
         self._pack_meshes(b.meshes, device)
+        for a in (
+            self.initial_x,
+            self.initial_v,
+            self.initial_w,
+            self.particle_mass_host,
+            self.particle_radius_host,
+            self.initial_gravity,
+            self.initial_mesh_omega,
+            self.initial_mesh_velocity,
+        ):
+            a.setflags(write=False)  # the host copies are as immutable as the device arrays
 
     def _pack_meshes(self, meshes: list[_Mesh], device):
         self.mesh_count = len(meshes)
@@ -243,18 +266,6 @@ class Model:
         self.mesh_material = _arr(np.array([m.material for m in meshes], dtype=np.int32), wp.int32, device)
         self.mesh_pivot = _arr(np.array([m.pivot for m in meshes], dtype=np.float64).reshape(-1, 3), wp.vec3d, device)
         self.mesh_axis = _arr(np.array([m.axis for m in meshes], dtype=np.float64).reshape(-1, 3), wp.vec3d, device)
-        # runtime parameters: device arrays, so a captured graph reads the current value
-        self.mesh_omega = _arr(np.array([m.omega for m in meshes], dtype=np.float64), wp.float64, device)
-        self.mesh_velocity = _arr(np.array([m.velocity for m in meshes], dtype=np.float64).reshape(-1, 3), wp.vec3d, device)
-
-
-def _pair_struct(tables, n_materials, device):
-    from warpdem.kernels.dem import PairMaterial  # noqa: PLC0415
-
-    s = PairMaterial()
-    s.n_materials = n_materials
-    s.y_eff = _arr(tables["y_eff"], float, device)
-    s.g_eff = _arr(tables["g_eff"], float, device)
-    s.beta = _arr(tables["beta"], float, device)
-    s.mu = _arr(tables["mu"], float, device)
-    return s
+        # the initial motion [rad/s], [m/s]; Control.mesh_omega / mesh_velocity follow it
+        self.initial_mesh_omega = np.array([m.omega for m in meshes], dtype=np.float64)
+        self.initial_mesh_velocity = np.array([m.velocity for m in meshes], dtype=np.float64).reshape(-1, 3)

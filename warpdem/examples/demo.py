@@ -2,8 +2,10 @@
 
 Beads settle in a cylindrical container (analytic floor and side wall) around a capped
 horizontal cylinder (an 832-triangle mesh); the cylinder then turns about the vertical axis
-and the drag F = 4 M_z / L is printed every eighth of a turn. The scenario layer with YAML
-files and HDF5 output builds on this (issue 3); this demo only needs warp and numpy.
+and the drag F = 4 M_z / L is printed every eighth of a turn. It uses the engine alone (warp
+and numpy: no scenario file, no output file); warpdem.stirring runs the full experiment.
+
+    python -m warpdem.examples demo [--device cpu] [--beads 4000] [--turns 1]
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import sys
 import time
 
 import numpy as np
-import warp as wp
 
 from warpdem.engine.materials import Material, MaterialTable, rayleigh_time
 from warpdem.engine.mesh import capped_cylinder, segment_distance
@@ -67,8 +68,11 @@ def run_demo(device=None, beads=4000, turns=1.0, rate=1.0, settle=0.15, out=sys.
     sim, geo = build(device, beads)
     n = sim.model.particle_count
     dt = geo["dt"]
-    print(f"warpdem demo on {sim.device}: {n} beads d = {geo['d'] * 1e3:.1f} mm, stirrer L = {geo['L'] * 1e3:.1f} mm "
-          f"(832 triangles), dt = {dt:.3g} s", file=out)
+    print(
+        f"warpdem demo on {sim.device}: {n} beads d = {geo['d'] * 1e3:.1f} mm, stirrer L = {geo['L'] * 1e3:.1f} mm "
+        f"(832 triangles), dt = {dt:.3g} s",
+        file=out,
+    )
     sim.run(int(settle / dt))
     ke = sim.kinetic_energy() / n
     print(f"settled for {settle} s: kinetic energy per bead {ke:.2e} J, {sim.rebuilds} list builds", file=out)

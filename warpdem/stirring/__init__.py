@@ -1,1 +1,7 @@
-"""The stirring experiment: the typed scenario, its stages and measurements."""
+"""The stirring experiment of Guillard et al. 2015 on the engine.
+
+config (the typed scenario), apparatus (container, stirrer, materials, bead insertion),
+protocol (one class per stage), measure (bed and drag measurements), record (time series,
+snapshots), progress (logging and progress bars), runner (the stages in order, checkpoints,
+resume).
+"""

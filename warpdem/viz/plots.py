@@ -23,7 +23,12 @@ import re
 
 import numpy as np
 
+from warpdem.analysis.profiles import vertical_cut
+from warpdem.analysis.runfile import ROTATE_ROW_STAGE
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
+from warpdem.io.output import open_output
+from warpdem.viz.render3d import render, require_pyvista
 
 FIGURES_2D = ("drag", "profiles", "pressure-map", "ellipses")
 FIGURES_3D = ("isosurfaces", "ellipsoids")  # warpdem.viz.render3d (pyvista)
@@ -57,10 +62,10 @@ def _analysis_group(h, path: str, analysis: str | None) -> str:
 
 
 def _plt():
-    import matplotlib  # noqa: PLC0415
+    import matplotlib  # noqa: PLC0415  optional dependency, and the backend is chosen before pyplot loads
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # noqa: PLC0415  after matplotlib.use
 
     return plt
 
@@ -68,33 +73,27 @@ def _plt():
 def plot(path: str, figure: str, analysis: str | None = None, output: str | None = None, size=None) -> str:
     """Write `figure` of the run file `path` as a PNG (default <path>_<figure>.png) and return
     its path; size: (width, height) or 'WxH' in pixels."""
-    from warpdem.stirring.runner import open_output  # noqa: PLC0415
-
     if figure not in FIGURES:
         raise ConfigError([f"--figure = {figure!r}: allowed: {', '.join(FIGURES)}"])
     size = parse_size(size)
     if figure in FIGURES_3D:
-        from warpdem.viz.render3d import require_pyvista  # noqa: PLC0415
-
         require_pyvista(figure)  # before reading the file: the install is the first thing to fix
     with open_output(path) as h:
         scn = json.loads(h.attrs["scenario"])
         L, D, rho = scn["stirrer"]["length"], scn["stirrer"]["diameter"], scn["beads"]["density"]
-        scale_p = rho * 9.81 * L
+        scale_p = rho * STANDARD_GRAVITY * L
         out = output or f"{os.path.splitext(path)[0]}_{figure}.png"
         if figure in FIGURES_3D:
-            from warpdem.viz.render3d import render  # noqa: PLC0415
-
             return render(h, path, figure, _analysis_group(h, path, analysis), out, size=size)
         plt = _plt()
         w, hgt = size or (720, 540)
         fig, ax = plt.subplots(figsize=(w / DPI, hgt / DPI), dpi=DPI)
         if figure == "drag":
             ts = h["timeseries"]
-            rot = ts["stage"][:] == 4
+            rot = ts["stage"][:] == ROTATE_ROW_STAGE
             if not rot.any():
                 raise ConfigError([f"{path!r}: the rotation stage has no time-series rows yet"])
-            ax.plot(ts["turns"][:][rot], ts["drag_force"][:][rot] / (rho * 9.81 * L**2 * D), lw=0.8)
+            ax.plot(ts["turns"][:][rot], ts["drag_force"][:][rot] / (rho * STANDARD_GRAVITY * L**2 * D), lw=0.8)
             ax.set_xlabel("number of rotations")
             ax.set_ylabel(r"$F_{drag} / (\rho_g g L^2 D)$")
             ax.set_title(f"{scn['name']}: h/L = {h.attrs.get('depth_over_L', float('nan')):.2f}")
@@ -117,8 +116,6 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                 a1.set_ylabel("z / L")
                 a1.legend(fontsize=7)
             else:
-                from warpdem.analysis.results import vertical_cut  # noqa: PLC0415
-
                 # the vertical plane y = 0 through the stirrer axis (rotating frame), interpolated
                 cut = vertical_cut(path, gname, normal="y", offset=0.0)
                 x, z, valid = cut["u"], cut["z"], cut["valid"]
@@ -129,7 +126,7 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                     cs = ax.contourf(x / L, z / L, Pm, levels=12, cmap="viridis")
                     fig.colorbar(cs, ax=ax, label=r"$P / (\rho_g g L)$")
                 else:
-                    from matplotlib.patches import Ellipse  # noqa: PLC0415
+                    from matplotlib.patches import Ellipse  # noqa: PLC0415  optional dependency
 
                     S = cut["stress_plane"]
                     cmap = plt.get_cmap("viridis")
@@ -148,7 +145,11 @@ def plot(path: str, figure: str, analysis: str | None = None, output: str | None
                     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(lo, hi))
                     fig.colorbar(sm, ax=ax, label=r"$P / (\rho_g g L)$")
                     ax.set_aspect("equal")
-                ax.add_patch(plt.Rectangle((-0.5, (za - 0.5 * D) / L), 1.0, D / L, fill=False, color="w" if figure == "pressure-map" else "k"))
+                ax.add_patch(
+                    plt.Rectangle(
+                        (-0.5, (za - 0.5 * D) / L), 1.0, D / L, fill=False, color="w" if figure == "pressure-map" else "k"
+                    )
+                )
                 ax.set_xlim(x.min() / L, x.max() / L)
                 ax.set_ylim(z.min() / L, z.max() / L)
                 ax.set_xlabel("x / L (frame of the stirrer)")

@@ -17,6 +17,9 @@ import json
 
 import numpy as np
 
+from warpdem.analysis.coarse import rotation_z
+from warpdem.analysis.profiles import principal_fields
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
 
 DEFAULT_SIZE = (1200, 900)  # pixels
@@ -25,18 +28,20 @@ DEFAULT_SIZE = (1200, 900)  # pixels
 def require_pyvista(figure: str = "isosurfaces"):
     """The pyvista module, or a ConfigError saying how to install it."""
     try:
-        import pyvista as pv  # noqa: PLC0415
+        import pyvista as pv  # noqa: PLC0415  optional dependency: the 3D figures only
     except (ImportError, OSError) as exc:  # OSError: VTK present but its shared libraries are not
-        raise ConfigError([f"--figure {figure} needs the pyvista package (3D rendering, {exc.__class__.__name__}: {exc}); "
-                           f"install it with `pip install -e \".[viz]\"` (or `pip install pyvista`)"]) from None
+        raise ConfigError(
+            [
+                f"--figure {figure} needs the pyvista package (3D rendering, {exc.__class__.__name__}: {exc}); "
+                f'install it with `pip install -e ".[viz]"` (or `pip install pyvista`)'
+            ]
+        ) from None
     return pv
 
 
 def _stirrer_vertices(h, g):
     """Stirrer vertices [m] and triangles in the frame of analysis group g: from the last
     snapshot of its window (rotated back by the mesh angle in the rotating frame), or None."""
-    from warpdem.analysis.coarse import rotation_z  # noqa: PLC0415
-
     snaps = h.get("snapshots")
     if snaps is None:
         return None
@@ -48,7 +53,7 @@ def _stirrer_vertices(h, g):
     s = snaps[(inside or keys)[-1]]
     v = np.asarray(s["stirrer_vertices"][()], dtype=np.float64)
     if g.attrs.get("frame", "rotating") == "rotating":
-        v = v @ rotation_z(float(s.attrs.get("mesh_angle", 0.0)))  # x' = Q^T x, as analysis._frame
+        v = v @ rotation_z(float(s.attrs.get("mesh_angle", 0.0)))  # x' = Q^T x, as warpdem.analysis.fields does
     return v, np.asarray(s["stirrer_triangles"][()], dtype=np.int64)
 
 
@@ -56,8 +61,9 @@ def _stirrer_mesh(pv, h, g, scn, L):
     st = _stirrer_vertices(h, g)
     if st is None:  # no mesh stored: the nominal cylinder along x, as plots.py draws its outline
         za = scn["derived"]["axis_height"]
-        return pv.Cylinder(center=(0, 0, za / L), direction=(1, 0, 0), radius=0.5 * scn["stirrer"]["diameter"] / L, height=1.0,
-                           resolution=48)
+        return pv.Cylinder(
+            center=(0, 0, za / L), direction=(1, 0, 0), radius=0.5 * scn["stirrer"]["diameter"] / L, height=1.0, resolution=48
+        )
     v, t = st
     faces = np.hstack([np.full((len(t), 1), 3), t]).ravel()
     return pv.PolyData(v / L, faces)
@@ -117,20 +123,35 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
     pv = require_pyvista(figure)
     scn = json.loads(h.attrs["scenario"])
     L, rho = scn["stirrer"]["length"], scn["beads"]["density"]
-    scale_p = rho * 9.81 * L  # [Pa]
+    scale_p = rho * STANDARD_GRAVITY * L  # [Pa]
     size = tuple(size or DEFAULT_SIZE)
     g = h["analysis"][gname]
     shape, axes, pts = _grid(g)
     valid = g["valid"][()].reshape(shape).astype(bool)
     P = g["pressure"][()].reshape(shape) / scale_p
     if not valid.any():
-        raise ConfigError([f"analysis {gname!r} of {path!r} has no valid grid point: rerun `warpdem analyze` with a finer --grid or a smaller --radius"])
+        raise ConfigError(
+            [
+                f"analysis {gname!r} of {path!r} has no valid grid point: "
+                "rerun `warpdem analyze` with a finer --grid or a smaller --radius"
+            ]
+        )
     rc = scn["derived"]["container_radius"] / L
     top = float(h.attrs.get("free_surface_height", axes[2][-1] + 0.5 * _spacing(axes[2]))) / L
     stirrer = _stirrer_mesh(pv, h, g, scn, L)
     label = "P / (rho_g g L)"
-    bar = dict(title=label, color="black", vertical=True, position_x=0.86, position_y=0.2, height=0.6, width=0.06,
-               title_font_size=14, label_font_size=12, fmt="%.2f")
+    bar = dict(
+        title=label,
+        color="black",
+        vertical=True,
+        position_x=0.86,
+        position_y=0.2,
+        height=0.6,
+        width=0.06,
+        title_font_size=14,
+        label_font_size=12,
+        fmt="%.2f",
+    )
     frame = g.attrs.get("frame", "rotating")
     where = "frame of the stirrer" if frame == "rotating" else "lab frame, stirrer at the end of the window"
     if figure == "isosurfaces":
@@ -142,8 +163,12 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
         img.point_data["valid"] = valid.astype(np.float64).ravel(order="F")
         cells = img.threshold(0.5, scalars="valid", preference="point", all_scalars=True)
         if cells.n_cells == 0:
-            raise ConfigError([f"analysis {gname!r} of {path!r}: no grid cell has eight valid corners to contour; "
-                               f"rerun `warpdem analyze` with a finer --grid or a smaller --radius"])
+            raise ConfigError(
+                [
+                    f"analysis {gname!r} of {path!r}: no grid cell has eight valid corners to contour; "
+                    f"rerun `warpdem analyze` with a finer --grid or a smaller --radius"
+                ]
+            )
         p_valid = P[valid]
         lv = sorted(levels) if levels is not None else _levels(p_valid)
         # colours span the levels (so each surface has its own), with a margin that keeps the end
@@ -151,17 +176,27 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
         pad = 0.1 * (lv[-1] - lv[0])
         clim = (lv[0] - pad, lv[-1] + pad) if pad > 0 else (float(p_valid.min()), float(p_valid.max()))
         surf = cells.contour(isosurfaces=lv, scalars="P")
-        pl = _plotter(pv, size, f"{scn.get('name', '')}: {gname.replace('_', ' ')}: pressure isosurfaces\n"
-                                f"P/(rho_g g L) = {', '.join(f'{v:g}' for v in lv)}; lengths in L ({where})")
+        pl = _plotter(
+            pv,
+            size,
+            f"{scn.get('name', '')}: {gname.replace('_', ' ')}: pressure isosurfaces\n"
+            f"P/(rho_g g L) = {', '.join(f'{v:g}' for v in lv)}; lengths in L ({where})",
+        )
         if surf.n_points:
             # no depth peeling: with Mesa's off-screen EGL it renders translucent meshes blank
-            pl.add_mesh(surf, scalars="P", cmap="viridis", clim=clim, opacity=0.5, smooth_shading=True,
-                        scalar_bar_args=dict(bar, n_labels=0), annotations={v: f"{v:g}" for v in lv})
+            pl.add_mesh(
+                surf,
+                scalars="P",
+                cmap="viridis",
+                clim=clim,
+                opacity=0.5,
+                smooth_shading=True,
+                scalar_bar_args=dict(bar, n_labels=0),
+                annotations={v: f"{v:g}" for v in lv},
+            )
         else:
             pl.add_text("no isosurface at these levels", position="lower_left", font_size=10, color="red")
     elif figure == "ellipsoids":
-        from warpdem.analysis.results import principal_fields  # noqa: PLC0415
-
         lam, vec = principal_fields(g)
         lam, vec = lam.reshape(shape + (3,)), vec.reshape(shape + (3, 3))
         # about isotropic spacing of the subsample, coarsened until it has at most max_glyphs points
@@ -192,10 +227,15 @@ def render(h, path: str, figure: str, gname: str, out: str, size=None, levels=No
         glyphs = pv.PolyData(xyz.reshape(-1, 3), faces.ravel())
         glyphs.point_data["P"] = np.repeat(Pk, m)
         glyphs = glyphs.compute_normals(auto_orient_normals=False, split_vertices=False)
-        pl = _plotter(pv, size, f"{scn.get('name', '')}: {gname.replace('_', ' ')}: stress ellipsoids\n"
-                                f"semi-axes ~ sigma_i / P along the principal directions; lengths in L ({where})")
-        pl.add_mesh(glyphs, scalars="P", cmap="viridis", clim=(float(Pk.min()), float(Pk.max())), smooth_shading=True,
-                    scalar_bar_args=bar)
+        pl = _plotter(
+            pv,
+            size,
+            f"{scn.get('name', '')}: {gname.replace('_', ' ')}: stress ellipsoids\n"
+            f"semi-axes ~ sigma_i / P along the principal directions; lengths in L ({where})",
+        )
+        pl.add_mesh(
+            glyphs, scalars="P", cmap="viridis", clim=(float(Pk.min()), float(Pk.max())), smooth_shading=True, scalar_bar_args=bar
+        )
     else:
         raise ConfigError([f"--figure = {figure!r}: allowed 3D figures: isosurfaces, ellipsoids"])
     pl.add_mesh(stirrer, color="lightgray", smooth_shading=True, split_sharp_edges=True, specular=0.3)

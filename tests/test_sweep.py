@@ -1,0 +1,252 @@
+"""Sweeps (issue 21): a sweep file's points, their runs as Dask tasks (a local cluster of 2 CPU
+workers, points that run as `python -m warpdem run` subprocesses), resume, refusal of bad points,
+the results table, and the study sweep files against the scenarios they replace.
+
+The runs are the tiny scenario cut down further (d = 3 mm: about 500 beads, 0.05 turn, short
+settling): about 10 s each on one core. One module fixture runs them once: a 1-point sweep
+paused by --max-wall, then the 2x2 sweep that contains that point (three fresh runs and the
+resumed one), then the same command again (nothing to run)."""
+
+import glob
+import json
+import os
+import subprocess
+import time
+
+import pytest
+import yaml
+
+pytest.importorskip("distributed", reason="warpdem sweep needs Dask distributed (pip install -e '.[sweep]')")
+
+from warpdem.sweep.run import output_status, run_sweep, worker_devices  # noqa: E402
+from warpdem.sweep.spec import SweepError, auto_name, expand, load_sweep, resolved_point  # noqa: E402
+from warpdem.sweep.table import collect  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = os.path.join(ROOT, "scenarios", "small", "tiny.yaml")
+STUDY = os.path.join(ROOT, "scenarios", "study")
+FAST = {
+    "beads.d": 3.0e-3,
+    "stirrer.turns": 0.05,
+    "time_step.rayleigh_fraction": 0.25,
+    "settle.max_time": 0.05,
+    "output.snapshot_every_turns": 0,
+    "output.timeseries_every": 50,
+    "output.progress_every_seconds": 2,
+}
+GRID = {"beads.E": [5.0e6, 1.0e7], "seed": [1, 2]}
+NAMES = [
+    "t__beads.E=5e+06__seed=1",
+    "t__beads.E=5e+06__seed=2",
+    "t__beads.E=1e+07__seed=1",
+    "t__beads.E=1e+07__seed=2",
+]
+
+
+def _sweep_file(path, grid, **extra):
+    spec = {"base": TINY, "name": "t", "set": FAST, "grid": grid, **extra}
+    with open(path, "w") as fh:
+        yaml.safe_dump(spec, fh, sort_keys=False)
+    return str(path)
+
+
+def _mtimes(out):
+    return {p: os.path.getmtime(p) for p in glob.glob(os.path.join(out, "*.h5")) + glob.glob(os.path.join(out, "*.log"))}
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep")
+    out = str(tmp / "out")
+    lines = {"pause": [], "run": [], "again": []}
+    # one point of the grid (same name, same scenario), paused by a sweep --max-wall of 1 s (the
+    # run gets what is left when it starts, less than the few seconds it needs)
+    one = _sweep_file(tmp / "one.sweep.yaml", {"beads.E": [5.0e6], "seed": [1]})
+    rc_pause = run_sweep(one, out, workers=1, device="cpu", max_wall=1.0, progress_every=5, log=lines["pause"].append)
+    paused = {n: output_status(os.path.join(out, n + ".h5")) for n in NAMES}
+    full = _sweep_file(tmp / "t.sweep.yaml", GRID)
+    t0 = time.time()
+    rc_run = run_sweep(full, out, workers=2, device="cpu", progress_every=5, log=lines["run"].append)
+    wall = time.time() - t0
+    before = _mtimes(out)
+    rc_again = run_sweep(full, out, workers=2, device="cpu", log=lines["again"].append)
+    return {
+        "out": out,
+        "rc": {"pause": rc_pause, "run": rc_run, "again": rc_again},
+        "paused": paused,
+        "lines": lines,
+        "wall": wall,
+        "mtimes": (before, _mtimes(out)),
+    }
+
+
+def test_sweep_runs_every_point_on_a_local_cluster(swept):
+    assert swept["rc"]["run"] == 0, "\n".join(swept["lines"]["run"])
+    for n in NAMES:
+        assert output_status(os.path.join(swept["out"], n + ".h5")) == "complete"
+        assert os.path.exists(os.path.join(swept["out"], n + ".yaml"))
+    text = "\n".join(swept["lines"]["run"])
+    assert "local cluster of 2 workers" in text and "scheduler tcp://" in text
+    assert "sweep: 4/4 complete, 0 running, 0 queued, 0 failed, 0 paused" in text
+    # the point's scenario name is its sweep name (what the output stores)
+    with open(os.path.join(swept["out"], NAMES[2] + ".yaml")) as fh:
+        assert yaml.safe_load(fh)["name"] == NAMES[2]
+
+
+def test_paused_point_resumes_from_its_checkpoint(swept):
+    assert swept["rc"]["pause"] == 3, "\n".join(swept["lines"]["pause"])
+    assert swept["paused"][NAMES[0]] == "paused", "\n".join(swept["lines"]["pause"])
+    assert all(swept["paused"][n] is None for n in NAMES[1:])
+    with open(os.path.join(swept["out"], NAMES[0] + ".log")) as fh:
+        log = fh.read()
+    starts = [line for line in log.splitlines() if line.startswith("sweep: ") and " start " in line]
+    assert len(starts) == 2 and "resume" in starts[1] and "--resume" in starts[1]
+    assert f"{NAMES[0]} complete" in "\n".join(swept["lines"]["run"])
+
+
+def test_finished_sweep_runs_nothing_again(swept):
+    assert swept["rc"]["again"] == 0
+    assert any("4 complete, 0 to resume, 0 to start" in line for line in swept["lines"]["again"])
+    assert any("nothing to run" in line for line in swept["lines"]["again"])
+    assert not any("local cluster" in line for line in swept["lines"]["again"])
+    before, after = swept["mtimes"]
+    assert before == after
+
+
+def test_table_has_one_row_per_point(swept):
+    df = collect(swept["out"])
+    assert list(df["name"]) == NAMES
+    assert list(df["beads.E"]) == [5e6, 5e6, 1e7, 1e7] and list(df["seed"]) == [1, 2, 1, 2]
+    assert set(df["status"]) == {"complete"}
+    assert (df["bead_count"] > 100).all() and (df["drag_stationary"] > 0).all()
+    assert (df["depth_over_L"] > 0).all() and df["side_wall_load_fraction"].notna().all()
+    for col in ("packing_fraction", "drag_first_half_turn", "drag_first_half_turn_dimensionless", "wall_weight_fraction"):
+        assert col in df.columns
+    assert os.path.exists(os.path.join(swept["out"], "table.csv"))
+    with open(os.path.join(swept["out"], "table.md")) as fh:
+        assert sum(1 for line in fh if line.startswith("| t__")) == 4
+    from warpdem.sweep.__main__ import main  # noqa: PLC0415  (what `warpdem table DIR` runs)
+
+    assert main(["table", swept["out"]]) == 0 and main(["table", os.path.join(swept["out"], "nosuch")]) == 2
+
+
+def test_bad_points_are_refused_before_anything_runs(tmp_path):
+    bad = _sweep_file(
+        tmp_path / "bad.sweep.yaml",
+        {"beads.E": [5.0e6, 1.0e20], "stirrer.depth": [0.01, 0.5]},
+        zip={"stirrer.colour": ["red"]},
+    )
+    lines = []
+    out = str(tmp_path / "out")
+    assert run_sweep(bad, out, workers=1, device="cpu", log=lines.append) == 2
+    text = "\n".join(lines)
+    assert "t__beads.E=1e+20__stirrer.colour=red__stirrer.depth=0.01: beads.E = 1e+20: allowed range" in text
+    assert sum(line.strip().startswith("stirrer.colour: unknown key (allowed: length,") for line in lines) == 1
+    assert "t__beads.E=5e+06__stirrer.colour=red__stirrer.depth=0.5: stirrer.depth = 0.5" in text  # all at once
+    assert not os.path.exists(out)
+    with pytest.raises(SweepError) as exc:
+        expand({"base": {"seed": 1}, "grid": {"nosuch.key": [1]}, "zip": {"seed": [1, 2], "beads.E": [5e6]}})
+    problems = "\n".join(exc.value.problems)
+    assert "zip: the lists must have one length" in problems
+    assert "nosuch.key: unknown key 'nosuch'" in problems
+
+
+def test_failed_point_is_reported_with_its_log(tmp_path):
+    """What a worker does with a point the run refuses (exit status 2): failed, the log's last lines."""
+    from warpdem.sweep.run import run_point  # noqa: PLC0415
+
+    point = {"name": "broken", "beads": {"d": 2e-3, "E": 5e6}, "container": {"diameter": 0.028, "height": 0.02}}
+    point["stirrer"] = {"length": 0.016, "diameter": 0.00533, "depth": 0.01, "turns": -1}
+    paths = {k: str(tmp_path / f"broken{ext}") for k, ext in (("yaml", ".yaml"), ("output", ".h5"), ("log", ".log"))}
+    paths["checkpoint"] = paths["output"] + ".ckpt"
+    with open(paths["yaml"], "w") as fh:
+        yaml.safe_dump(point, fh)
+    r = run_point("broken", paths, device="cpu")
+    assert r["state"] == "failed" and r["rc"] == 2
+    assert "stirrer.turns = -1" in r["error"] and "exit status 2" in open(paths["log"]).read()
+    # the sweep's --max-wall is spent: the point is not started
+    r = run_point("broken", paths, device="cpu", max_wall=600, deadline=time.time() + 10)
+    assert r["state"] == "deferred" and open(paths["log"]).read().count(" start broken ") == 1
+
+
+def test_names_grid_zip_points_and_aliases():
+    spec = {
+        "base": {k: v for k, v in yaml.safe_load(open(TINY)).items() if k != "name"},
+        "name": "p",
+        "grid": {"stirrer.depth_over_L": [0.75, 0.8], "beads.E": ["5e6"]},  # YAML 1.1 reads 5e6 as a string
+        "zip": {"seed": [1, 2]},
+        "points": [{"name": "extra", "beads.mu": 0.3}],
+        "names": {"p__beads.E=5e+06__seed=2__stirrer.depth_over_L=0.8": "deep2"},
+    }
+    sweep = expand(spec, validate=False)
+    assert sweep.names == [
+        "p__beads.E=5e+06__seed=1__stirrer.depth_over_L=0.75",
+        "p__beads.E=5e+06__seed=2__stirrer.depth_over_L=0.75",
+        "p__beads.E=5e+06__seed=1__stirrer.depth_over_L=0.8",
+        "deep2",
+        "extra",
+    ]
+    assert expand(spec, validate=False).names == sweep.names  # deterministic
+    p = sweep.points[2]
+    assert p.data["stirrer"]["depth"] == 0.0128 and p.data["beads"]["E"] == 5e6 and p.data["name"] == p.name
+    assert sweep.points[4].data["beads"]["mu"] == 0.3 and sweep.points[4].overrides == {"beads.mu": 0.3}
+    assert auto_name("a b", {"x": 1.5, "a/b": "c d"}) == "a-b__a-b=c-d__x=1.5"
+    templ = expand(dict(spec, name="E{beads.E:g}_s{seed}_h{stirrer.depth_over_L}", names={}, points=None), validate=False)
+    assert templ.names == ["E5e+06_s1_h0.75", "E5e+06_s2_h0.75", "E5e+06_s1_h0.8", "E5e+06_s2_h0.8"]
+    with pytest.raises(SweepError, match="2 points have this name"):  # a template that leaves a key out
+        expand(dict(spec, name="E{beads.E:g}_s{seed}", names={}, points=None), validate=False)
+
+
+def test_workers_one_per_gpu_or_cpu(monkeypatch):
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "2,3")
+    assert worker_devices(None, None) == [
+        {"CUDA_VISIBLE_DEVICES": "2", "WARPDEM_SWEEP_DEVICE": "cuda:0"},
+        {"CUDA_VISIBLE_DEVICES": "3", "WARPDEM_SWEEP_DEVICE": "cuda:0"},
+    ]
+    assert [w["CUDA_VISIBLE_DEVICES"] for w in worker_devices("cuda:1", None)] == ["3"]
+    assert worker_devices("cpu", 3) == [{"WARPDEM_SWEEP_DEVICE": "cpu", "CUDA_VISIBLE_DEVICES": ""}] * 3
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "")
+    assert len(worker_devices(None, None)) == min(2, os.cpu_count() or 1)
+
+
+def _scenario_text(path):
+    """A former study scenario: the file, else its version at FORMER_COMMIT (the sweeps replace them)."""
+    if os.path.exists(path):
+        with open(path) as fh:
+            return fh.read()
+    rel = os.path.relpath(path, ROOT)
+    try:
+        return subprocess.run(
+            ["git", "show", f"{FORMER_COMMIT}:{rel}"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+# the last commit holding the former scenarios/study/*.yaml, which the sweep files replace
+FORMER_COMMIT = "09b397d"
+FORMER = [
+    "study_E15MPa_h3.9L", "study_E50MPa_h1L", "study_E50MPa_h2L", "study_E50MPa_h3.9L", "study_E5MPa_h1L",
+    "study_E5MPa_h2L", "study_E5MPa_h3.9L", "study_loose3_E50MPa_h1L", "study_loose3_E50MPa_h2L",
+    "study_loose3_E50MPa_h3.9L", "study_loose_E150MPa_h3.9L", "study_loose_E15MPa_h3.9L", "study_loose_E500MPa_h3.9L",
+    "study_loose_E50MPa_h1L", "study_loose_E50MPa_h2L", "study_loose_E50MPa_h3.9L", "study_loose_E5MPa_h1L",
+    "study_loose_E5MPa_h2L", "study_loose_E5MPa_h3.9L",
+]  # fmt: skip
+
+
+def test_study_sweeps_make_the_former_study_scenarios():
+    points = {}
+    for f in sorted(glob.glob(os.path.join(STUDY, "*.sweep.yaml"))):
+        for p in load_sweep(f).points:
+            assert p.name not in points
+            points[p.name] = p
+    assert sorted(points) == sorted(FORMER)
+    lines = []
+    out = os.path.join(ROOT, "results")
+    assert run_sweep(os.path.join(STUDY, "study_loose3.sweep.yaml"), out, dry_run=True, log=lines.append) == 0
+    assert len(lines) == 4 and lines[0].split()[0] == "study_loose3_E50MPa_h1L" and "dry run" in lines[-1]
+    for name in FORMER:
+        text = _scenario_text(os.path.join(STUDY, name + ".yaml"))
+        assert text is not None, f"{name}.yaml: neither in the tree nor in git"
+        expected = resolved_point(json.dumps(yaml.safe_load(text)))
+        assert resolved_point(points[name].yaml_text()) == expected, name
