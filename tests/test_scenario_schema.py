@@ -175,3 +175,15 @@ def test_shipped_scenarios_validate(path):
     scn = Scenario.from_yaml(str(path))
     assert scn.resolved["name"] == path.stem
     assert scn.resolved["derived"]["bead_count"] > 0
+
+
+def test_removed_engine_keys_are_named_as_removed():
+    data = {
+        "beads": {"d": 1e-3, "E": 5e6},
+        "container": {"diameter": 0.04, "height": 0.04},
+        "stirrer": {"length": 0.016, "diameter": 0.0027, "depth": 0.02},
+        "engine": {"pair_once": True},
+    }
+    with pytest.raises(ConfigError) as err:
+        Scenario(data)
+    assert err.value.problems == ["engine.pair_once: no longer a key (the particle-force walk is chosen by the device); delete it"]

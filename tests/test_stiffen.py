@@ -77,7 +77,7 @@ def test_set_material_and_gravity_give_the_scaled_system(device):
     built = _few_beads(device, LAMBDA)
     a = _few_beads(device, 1.0)
     for k in range(2):
-        a.set_material(k, E=a.model.materials.materials[k].E * LAMBDA)
+        a.set_material(k, E=a.control.materials.materials[k].E * LAMBDA)
     a.set_gravity((0.0, 0.0, -STANDARD_GRAVITY * LAMBDA))
     a.set_dt(built.dt.numpy()[0])
     st = a.get_state()
@@ -148,7 +148,7 @@ def test_stiffen_stage_reaches_the_stiff_equilibrium(stiffened):
     sim = run.sim
     lam = 1e8 / 5e6
     # material and step restored, gravity back to g
-    assert sim.model.materials.materials[run.app.bead].E == 1e8
+    assert sim.control.materials.materials[run.app.bead].E == 1e8
     assert sim.dt.numpy()[0] == pytest.approx(run.der.dt)
     assert sim.gravity[2] == pytest.approx(-STANDARD_GRAVITY, rel=1e-6)
     # static Hertz overlaps under the same loads scale as E^(-2/3): delta_stiff / delta_soft = lambda^(-2/3)

@@ -16,6 +16,8 @@ storage-order copies it re-sorts along the cell grid.
 
 from __future__ import annotations
 
+import copy
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,13 +162,13 @@ def _arr(a, dtype, device):
 
 class Model:
     """Static device arrays (SI units), per particle in persistent-id order. Built by
-    `ModelBuilder.finalize`; `materials` is the MaterialTable it was built with (the
-    simulation's Control updates it with set_material / set_pair)."""
+    `ModelBuilder.finalize`; `materials` is a copy of the MaterialTable it was built with (a
+    simulation's changes go to its Control's copy)."""
 
     def __init__(self, b: ModelBuilder, device=None):
         device = wp.get_device(device)
         self.device = device
-        self.materials = b.materials
+        self.materials = copy.deepcopy(b.materials)
         self.initial_gravity = np.array(b.gravity, dtype=np.float64)  # [m/s2]; Control.gravity follows it
         x = np.concatenate(b._x)
         r = np.concatenate(b._r)

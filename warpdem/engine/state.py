@@ -5,6 +5,8 @@ list and contact history, fixed capacity)."""
 
 from __future__ import annotations
 
+import copy
+
 import math
 
 import numpy as np
@@ -81,9 +83,9 @@ def pair_tables(materials, device) -> PairMaterial:
 
 class Control:
     """The inputs a run may change between steps: the time step dt [s], gravity [m/s2], each
-    mesh's angular velocity [rad/s] and velocity [m/s], and the pair tables of the materials
-    (`materials`, the model's MaterialTable, is updated with them); damping [1/s] and
-    max_overlap_fraction are fixed at construction."""
+    mesh's angular velocity [rad/s] and velocity [m/s], and the materials with their device
+    pair tables (`materials`, a copy of the model's MaterialTable that set_material / set_pair
+    change); damping [1/s] and max_overlap_fraction are fixed at construction."""
 
     def __init__(self, model: Model, dt: float, damping: float, max_overlap_fraction: float):
         dev = model.device
@@ -92,7 +94,7 @@ class Control:
         self.gravity = wp.array([wp.vec3d(*model.initial_gravity)], dtype=wp.vec3d, device=dev)
         self.mesh_omega = wp.array(model.initial_mesh_omega, dtype=wp.float64, device=dev)
         self.mesh_velocity = wp.array(model.initial_mesh_velocity.reshape(-1, 3), dtype=wp.vec3d, device=dev)
-        self.materials = model.materials
+        self.materials = copy.deepcopy(model.materials)
         self.pairs = pair_tables(self.materials, dev)
         self.damping = float(damping)
         self.max_overlap_fraction = float(max_overlap_fraction)

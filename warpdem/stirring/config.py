@@ -301,6 +301,8 @@ def _problem(err: dict) -> str:
     path = ".".join(loc) or "scenario"
     kind, value = err["type"], err.get("input")
     if kind == "extra_forbidden":
+        if len(loc) == 2 and loc[1] in REMOVED_KEYS.get(loc[0], ()):
+            return f"{path}: no longer a key (the particle-force walk is chosen by the device); delete it"
         _, allowed = _field_at(loc[:-1] + ("\0",))
         return f"{path}: unknown key (allowed: {', '.join(allowed)})"
     info, _ = _field_at(loc)
