@@ -186,4 +186,6 @@ def test_removed_engine_keys_are_named_as_removed():
     }
     with pytest.raises(ConfigError) as err:
         Scenario(data)
-    assert err.value.problems == ["engine.pair_once: no longer a key (the particle-force walk is chosen by the device); delete it"]
+    assert err.value.problems == [
+        "engine.pair_once: no longer a key (the particle-force walk is chosen by the device); delete it"
+    ]

@@ -1,5 +1,5 @@
 """The stirring experiment's main effect at CPU scale (scenarios/small/stir_deep.yaml, ~5,000
-beads, ~2.5 min): the drag during the first half turn is well above the drag after it."""
+beads, ~5 min on one core): the drag during the first half turn is well above the drag after it."""
 
 import os
 
@@ -14,8 +14,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 @pytest.mark.slow
 def test_drag_drops_after_the_first_half_turn(tmp_path):
     # Guillard et al. 2015, Fig. 2: after half a turn the cylinder moves in the zone it has
-    # already sheared and the drag drops. Measured here (seed 1, CPU): first half turn 1.41 N
-    # (42 rho_g g L^2 D), second half 0.78 N (23), a ratio of 1.8 (over 1.5 turns the last
+    # already sheared and the drag drops. Measured here (seed 1, CPU): first half turn 1.29 N
+    # (38.6 rho_g g L^2 D), second half 0.76 N (22.9), a ratio of 1.7 (over 1.5 turns the last
     # half turn gives 0.71 N); per-eighth-turn values scatter by ~10 %, so a ratio above 1.3
     # is asserted. The stirrer torque balances the torque the beads
     # pass to the container (angular momentum balance, tested in test_run.py).

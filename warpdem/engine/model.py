@@ -17,7 +17,6 @@ storage-order copies it re-sorts along the cell grid.
 from __future__ import annotations
 
 import copy
-
 from dataclasses import dataclass
 
 import numpy as np

@@ -6,7 +6,6 @@ list and contact history, fixed capacity)."""
 from __future__ import annotations
 
 import copy
-
 import math
 
 import numpy as np
