@@ -19,7 +19,7 @@ import math
 import numpy as np
 import warp as wp
 
-from warpdem.engine import snapshot
+import warpdem.engine.snapshot as snapshot
 from warpdem.engine.config import LOWER_SIDE_MAX_NEIGHBORS, SimulationConfig
 from warpdem.engine.model import Model
 from warpdem.engine.neighbors import NeighborSearch
