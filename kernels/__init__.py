@@ -6,6 +6,7 @@ control, contacts).
 - contact_law: the Hertz-Mindlin contact law as small pure @wp.func's.
 - geometry: closest point on a triangle, rotations (float64).
 - integrate: clock, mesh pose, velocity Verlet.
+- insert: parked beads activated at their scheduled step (insertion during a run).
 - neighbors: cell sort, Verlet list, pair-history remap.
 - particle_contacts: particle-particle forces (one walk per device), with the walls' share.
 - walls: analytic walls: gap, contact law, per-wall sums.
@@ -19,6 +20,7 @@ from . import (  # noqa: F401
     contact_law,
     diagnostics,
     geometry,
+    insert,
     integrate,
     mesh_contacts,
     neighbors,

@@ -33,13 +33,19 @@ def compute_cell_keys(
     grid: CellGrid,
     # state in
     x: wp.array(dtype=wp.vec3d),
+    parked: wp.array(dtype=wp.int32),
     sort_reverse: wp.array(dtype=wp.int32),
     # out
     keys: wp.array(dtype=wp.int32),
     values: wp.array(dtype=wp.int32),
 ):
+    """The cell key of each particle; a parked one (kernels.insert) gets the sentinel key one
+    past the last cell, so the sort puts it at the end and no cell range holds it."""
     i = wp.tid()
-    keys[i] = cell_key(grid, cell_coord(grid, x[i]), sort_reverse[0])
+    if parked[i] != 0:
+        keys[i] = grid.dims[0] * grid.dims[1] * grid.dims[2]
+    else:
+        keys[i] = cell_key(grid, cell_coord(grid, x[i]), sort_reverse[0])
     values[i] = i
 
 
@@ -115,6 +121,7 @@ def build_neighbors(
     # state in
     x: wp.array(dtype=wp.vec3d),
     radius: wp.array(dtype=radius_t),
+    parked: wp.array(dtype=wp.int32),
     skin: wp.float64,
     sort_reverse: wp.array(dtype=wp.int32),
     cell_start: wp.array(dtype=wp.int32),
@@ -124,8 +131,12 @@ def build_neighbors(
     nbr_index: wp.array2d(dtype=wp.int32),
     flags: wp.array(dtype=wp.int32),
 ):
-    """Full (both-way) Verlet list: all j != i with |x_i - x_j| < r_i + r_j + skin."""
+    """Full (both-way) Verlet list: all j != i with |x_i - x_j| < r_i + r_j + skin; none for a
+    parked particle (no cell holds parked ones, so none is anyone's neighbour either)."""
     i = wp.tid()
+    if parked[i] != 0:
+        nbr_count[i] = 0
+        return
     xi = x[i]
     ri = wp.float64(radius[i])
     c = cell_coord(grid, xi)
@@ -255,7 +266,7 @@ def cell_keys(state, contacts, search):
     return record(
         compute_cell_keys,
         state.particle_count,
-        [search.grid, state.particle_x, contacts.sort_reverse, search.sort_keys, search.sort_values],
+        [search.grid, state.particle_x, state.particle_parked, contacts.sort_reverse, search.sort_keys, search.sort_values],
         state.device,
     )
 
@@ -284,6 +295,7 @@ def neighbors(state, contacts, search):
             search.grid,
             st.particle_x,
             st.particle_radius,
+            st.particle_parked,
             wp.float64(search.skin),
             c.sort_reverse,
             search.cell_start,

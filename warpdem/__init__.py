@@ -18,6 +18,7 @@ if _ilu.find_spec("warpdem.kernels") is None:  # pragma: no cover - depends on h
 
 from .engine import (  # noqa: E402
     STANDARD_GRAVITY,
+    InsertionSchedule,
     Material,
     MaterialTable,
     Model,
@@ -67,6 +68,7 @@ __all__ = [
     "ModelBuilder",
     "Scenario",
     "Simulation",
+    "InsertionSchedule",
     "SimulationConfig",
     "State",
     "run_scenario",

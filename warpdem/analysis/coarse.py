@@ -22,8 +22,8 @@ import math
 import numpy as np
 import warp as wp
 
-from warpdem.engine.mesh import mesh_distance
 from warpdem.kernels import coarse as _k
+from warpdem.stirring.mesh_checks import clear_of_mesh, mesh_winding_number
 
 __all__ = [
     "Grid",
@@ -200,10 +200,10 @@ def coarse_grain(
 
 
 def validity_mask(points, R, container=None, stirrer=None) -> np.ndarray:
-    """True where the averaging sphere of radius R around each point lies inside the container
+    """True where the averaging sphere of radius R [m] around each point lies inside the container
     (vertical cylinder about z: radius, floor, optional top) and keeps at least R from the
-    stirrer's surface without its centre being inside the stirrer (closed meshes: winding
-    number; open meshes: distance only)."""
+    stirrer's surface, its centre outside the stirrer (generalised winding number: a closed
+    mesh's inside, and what a mesh with holes encloses)."""
     pts = _points(points)
     ok = np.ones(len(pts), dtype=bool)
     if container is not None:
@@ -217,43 +217,8 @@ def validity_mask(points, R, container=None, stirrer=None) -> np.ndarray:
     if stirrer is not None:
         v = np.asarray(stirrer["vertices"], dtype=np.float64).reshape(-1, 3)
         t = np.asarray(stirrer["triangles"], dtype=np.int64).reshape(-1, 3)
-        # only points whose sphere reaches the mesh's bounding box need the exact test
-        near = np.all((pts > v.min(0) - R) & (pts < v.max(0) + R), axis=1)
-        idx = np.nonzero(near)[0]
-        if len(idx):
-            bad = mesh_distance(pts[idx], v, t) < R
-            if _is_closed(t):
-                bad |= np.abs(mesh_winding_number(pts[idx], v, t)) > 0.5
-            ok[idx[bad]] = False
+        ok &= clear_of_mesh(pts, v, t, R)
     return ok
-
-
-def _is_closed(triangles) -> bool:
-    e = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return bool(len(counts)) and bool(np.all(counts == 2))
-
-
-def mesh_winding_number(points, vertices, triangles, chunk=256) -> np.ndarray:
-    """Generalised winding number (P,) of a triangle mesh about each point (Van Oosterom and
-    Strackee's solid angle): +-1 inside a closed mesh (sign from its orientation), 0 outside."""
-    pts = _points(points)
-    v = np.asarray(vertices, dtype=np.float64)
-    t = np.asarray(triangles, dtype=np.int64)
-    out = np.empty(len(pts))
-    for s in range(0, len(pts), chunk):
-        p = pts[s : s + chunk, None, :]
-        A, B, C = v[t[:, 0]][None] - p, v[t[:, 1]][None] - p, v[t[:, 2]][None] - p
-        la, lb, lc = (np.linalg.norm(X, axis=-1) for X in (A, B, C))
-        num = np.einsum("ptk,ptk->pt", A, np.cross(B, C))
-        den = (
-            la * lb * lc
-            + np.einsum("ptk,ptk->pt", A, B) * lc
-            + np.einsum("ptk,ptk->pt", A, C) * lb
-            + np.einsum("ptk,ptk->pt", B, C) * la
-        )
-        out[s : s + chunk] = (2.0 * np.arctan2(num, den)).sum(axis=1) / (4.0 * math.pi)
-    return out
 
 
 # ---------------------------------------------------------------------------------- tensors

@@ -1,8 +1,11 @@
-"""The files the notebooks (notebooks/) draw: the complete runs in results/, or small CPU runs
-(scenarios/small/nb_*.yaml) run on first use and cached.
+"""The files the notebooks (notebooks/) draw: the runs in results/, or small CPU runs
+(scenarios/small/nb_*.yaml) run on first use and cached. The notebooks read them through the
+results table (warpdem.sweep.table.notebook_table, which picks one or the other with
+enough_for).
 
-    paths, source = notebook_paths("fig2")               # results/*.h5, else cached small runs
-    find_results()                                       # the complete files of results/
+    results_dir(), find_results()                        # results/ and its complete files
+    enough_for("fig2", table)                            # whether a table's rows can draw a figure
+    small_runs("fig2")                                   # the cached small runs of a figure
     small_run("nb_E5MPa_h0.6L")                          # run, analyse, reduce and cache a small scenario
 """
 
@@ -18,8 +21,8 @@ from pathlib import Path
 
 from warpdem import __version__
 from warpdem.analysis.fields import analyze
-from warpdem.analysis.runfile import attr, has_analysis, open_run
-from warpdem.analysis.tables import depth_series, drag_table, stiffness_series
+from warpdem.analysis.runfile import attr, open_run
+from warpdem.analysis.tables import depth_series, stiffness_series
 from warpdem.errors import ConfigError
 from warpdem.io.reduce import reduce
 from warpdem.stirring.config import Scenario
@@ -30,11 +33,14 @@ __all__ = [
     "ANALYSIS_WINDOWS",
     "ANALYSIS_GRID",
     "repo_root",
+    "results_dir",
     "cache_dir",
     "find_results",
     "cached_path",
     "small_run",
-    "notebook_paths",
+    "small_runs",
+    "check_figure",
+    "enough_for",
 ]
 
 # Small CPU stand-ins for the paper's runs (scenarios/small/nb_*.yaml), by figure.
@@ -57,6 +63,11 @@ def repo_root() -> Path:
     return root
 
 
+def results_dir() -> Path:
+    """results/ of the source checkout: the reduced GPU runs of the study."""
+    return repo_root() / "results"
+
+
 def cache_dir() -> Path:
     """Where the notebooks keep their small runs: $WARPDEM_NOTEBOOK_CACHE, else notebooks/_cache/."""
     d = Path(os.environ.get("WARPDEM_NOTEBOOK_CACHE") or repo_root() / "notebooks" / "_cache")
@@ -66,7 +77,7 @@ def cache_dir() -> Path:
 
 def find_results(directory=None) -> list[str]:
     """Complete warpdem files (status `complete`) in `directory` (default results/), sorted."""
-    directory = Path(directory) if directory is not None else repo_root() / "results"
+    directory = Path(directory) if directory is not None else results_dir()
     out = []
     for p in sorted(glob.glob(str(directory / "*.h5"))):
         try:
@@ -142,31 +153,28 @@ def small_run(scenario: str, cache=None, device: str = "cpu", log=print) -> str:
     return str(out)
 
 
-def _has_what(figure, paths) -> bool:
-    if not paths:
-        return False
-    if figure in ("fig2", "fig4"):
-        return bool(depth_series(drag_table(paths)))
-    if figure == "fig3":
-        return not stiffness_series(drag_table(paths))[1].empty
-    return any(has_analysis(p) for p in paths)
-
-
-def notebook_paths(figure: str, log=print) -> tuple[list[str], str]:
-    """(files, source) a notebook draws `figure` from ("fig2", "fig3", "fig4", "fig5" (Figs. 5
-    and 6), "fig7"): the complete files in results/ when they hold what the figure needs (a
-    depth series, a stiffness series, or first-half-turn and stationary analyses) and
-    WARPDEM_NOTEBOOK_SMALL is not 1, source "results"; else the small CPU runs of SMALL[figure],
-    run on first use into cache_dir(), source "small"."""
+def check_figure(figure: str) -> None:
+    """ConfigError unless `figure` is one the notebooks draw (a key of SMALL)."""
     if figure not in SMALL:
         raise ConfigError([f"figure = {figure!r}: allowed: {', '.join(SMALL)}"])
-    small = os.environ.get("WARPDEM_NOTEBOOK_SMALL", "") == "1"
-    if not small:
-        found = find_results()
-        if _has_what(figure, found):
-            log(f"{figure}: {len(found)} files from {repo_root() / 'results'}")
-            return found, "results"
-        log(f"{figure}: results/ has {len(found)} complete files, not enough for this figure: using the small CPU runs")
-    else:
-        log(f"{figure}: WARPDEM_NOTEBOOK_SMALL=1: using the small CPU runs")
-    return [small_run(name, log=log) for name in SMALL[figure]], "small"
+
+
+def enough_for(figure: str, table) -> bool:
+    """Whether the rows of a run table (tables.drag_table, sweep.table.collect) hold what a
+    notebook needs to draw `figure`: a depth series (fig2, fig4), a stiffness series (fig3), or
+    an analysed run (column `analysed`: fig5, fig7)."""
+    check_figure(figure)
+    if table.empty:
+        return False
+    if figure in ("fig2", "fig4"):
+        return bool(depth_series(table))
+    if figure == "fig3":
+        return not stiffness_series(table)[1].empty
+    return bool(table["analysed"].any())
+
+
+def small_runs(figure: str, log=print) -> list[str]:
+    """The files of the small CPU runs of SMALL[figure] (small_run: run on first use into
+    cache_dir())."""
+    check_figure(figure)
+    return [small_run(name, log=log) for name in SMALL[figure]]

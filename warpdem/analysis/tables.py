@@ -1,11 +1,16 @@
-"""Run tables for the paper's figures, as pandas DataFrames: the drag of several runs (Figs.
-2-4), the series of runs a figure draws, and the bubble above the stirrer (Fig. 6b).
+"""Run tables for the paper's figures, as pandas DataFrames: the summary of each run (the one
+row a study table holds per run), the series of runs a figure draws, and the bubble above the
+stirrer (Fig. 6b).
 
-    table = drag_table(glob.glob("results/*.h5"))       # one row per run (drag summaries, E*, h/L, pour)
+    run_summary("results/NAME.h5")                       # one run's row (a dict, RUN_COLUMNS)
+    table = drag_table(glob.glob("results/*.h5"))       # one row per file (run_summary)
     depth_series(table), stiffness_series(table)         # the runs of Figs. 2/4 and of Fig. 3
     depth_series(table, by_pour=True)                    # the same, one series per (E, pour)
     field_reference(table)                               # the run Figs. 5-7 draw (stiffest, most analysed depths)
     print(format_table(table))                           # a markdown table of the main columns
+
+A study's table (warpdem.sweep.table.collect: one row per point of a sweep directory, with its
+overrides, or per file of results/) is made of these rows; the notebooks draw from it.
 
 Drag means are the runner's summary attributes (`drag_first_half_turn`, `drag_stationary` [N]:
 time-series means over 0 < turns <= 0.5 and over the last `stationary_turns` turns) and their
@@ -16,9 +21,18 @@ cylinder is symmetric, so the drag has a period of half a turn), eighth turns fo
 one. Dimensionless drag is F / (rho_g g L^2 D) with the grain density, as in
 the runner; `*_dimensionless_bulk` uses phi rho_g.
 
+The walls' share of the weight, two ways:
+
+- `wall_weight_fraction`: the walls' share of the weight of the beads above the stirrer's axis,
+  from the snapshots' contact lists (the stationary analysis, `warpdem analyze OUT --window
+  stationary`: analysis/stationary_rotating); NaN when the run has not been analysed.
+- `side_wall_load_fraction`: the side wall's vertical load on the beads (time series
+  `wall_load` [N]) over the weight of all beads, averaged over the stationary window of the drag
+  (the last `stationary_turns` turns of the scenario's `turns`); NaN before the rotation reaches it.
+
 The pour of a run (`pour`, from its scenario's fill.mu_during_pour): "frictionless" when the
 beads were poured without bead-bead friction (fill.mu_during_pour = 0: a dense bed),
-"frictional" otherwise (a looser bed). Runs of one modulus poured both ways are two series.
+"frictional" otherwise (a looser bed). Runs of one modulus poured two ways are two series.
 
 The selections (distinct_runs, depth_series, stiffness_series, field_reference) take a table
 or anything pandas makes one of (a list of dicts); rows may lack `pour` ("" for all) and
@@ -28,12 +42,14 @@ or anything pandas makes one of (a list of dicts); rows may lack `pour` ("" for 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pandas as pd
 
 from warpdem.analysis.fields import z_drop as find_z_drop
-from warpdem.analysis.runfile import STATIONARY, attr, geometry, open_run, rotation, scenario
+from warpdem.analysis.runfile import FIRST, ROTATE_ROW_STAGE, STATIONARY, attr, geometry, open_run, rotation, scenario
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
 from warpdem.stirring.measure import bin_width, binned, windows
 
@@ -41,6 +57,7 @@ __all__ = [
     "POURS",
     "pour",
     "drag_vs_turns",
+    "run_summary",
     "drag_table",
     "format_table",
     "distinct_runs",
@@ -49,6 +66,8 @@ __all__ = [
     "field_reference",
     "bubble_table",
     "TABLE_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "RUN_COLUMNS",
 ]
 
 POURS = ("frictionless", "frictional")  # the values of a row's `pour`
@@ -62,6 +81,46 @@ TABLE_COLUMNS = (
     "drag_stationary_dimensionless",
     "drag_stationary_std_dimensionless",
 )
+WINDOWS = ("first_half_turn", "stationary")
+# a run's summary: what `warpdem table` writes per point (after its name and overrides)
+SUMMARY_COLUMNS = (
+    "status",
+    "bead_count",
+    "packing_fraction",
+    "packing_fraction_global",
+    "depth_over_L",
+    "drag_first_half_turn",
+    "drag_stationary",
+    "drag_first_half_turn_dimensionless",
+    "drag_stationary_dimensionless",
+    "wall_weight_fraction",
+    "side_wall_load_fraction",
+)
+# every column of a run's row (run_summary), in order
+RUN_COLUMNS = (
+    ("name",)
+    + SUMMARY_COLUMNS
+    + (
+        "path",
+        "E",
+        "E_star",
+        "d",
+        "density",
+        "L",
+        "D",
+        "rate",
+        "turns",
+        "stationary_turns",
+        "depth_requested_over_L",
+        "h_over_L",
+        "pour",
+        "mu_during_pour",
+        "scale",
+        "analysed",
+    )
+    + tuple(f"drag_{w}{s}" for w in WINDOWS for s in ("_dimensionless_bulk", "_spread", "_std", "_std_dimensionless", "_std_bin"))
+)
+NAN = float("nan")
 
 
 def pour(scn: dict) -> str:
@@ -98,58 +157,91 @@ def drag_vs_turns(path: str) -> dict:
         }
 
 
-def _drag_row(p) -> dict:
-    with open_run(p) as h:
-        scn = scenario(h)
-        der, st, b = scn["derived"], scn["stirrer"], scn["beads"]
-        t, _, drag = rotation(h)
-        scale = der["drag_scale_grain"]
-        mu_pour = scn["fill"].get("mu_during_pour")
-        r = {
-            "name": scn["name"],
-            "path": str(p),
-            "status": attr(h, "status", ""),
-            "E": b["E"],
-            "E_star": der["E_star"],
-            "d": b["d"],
-            "density": b["density"],
-            "L": st["length"],
-            "D": st["diameter"],
-            "rate": st["rate"],
-            "turns": st["turns"],
-            "stationary_turns": der["stationary_turns"],
-            "depth_requested_over_L": st["depth"] / st["length"],
-            "h_over_L": attr(h, "depth_over_L"),
-            "packing_fraction": attr(h, "packing_fraction"),
-            "packing_fraction_global": attr(h, "packing_fraction_global"),
-            "bead_count": attr(h, "bead_count", -1),
-            "pour": pour(scn),
-            "mu_during_pour": b["mu"] if mu_pour is None else mu_pour,
-            "scale": scale,
-        }
-        sel = windows(st["turns"], der["stationary_turns"], t)
-        for w in ("first_half_turn", "stationary"):
-            width = bin_width(w, der["stationary_turns"])
-            k = "drag_" + w
-            for suffix in ("", "_dimensionless", "_dimensionless_bulk", "_spread"):
-                r[k + suffix] = float(attr(h, k + suffix))
-            r[k + "_std"] = _std_over_bins(t, drag, sel[w], width)
-            r[k + "_std_dimensionless"] = r[k + "_std"] / scale
-            r[k + "_std_bin"] = width
-        return r
+def run_summary(path) -> dict:
+    """The summary of one run or reduced file, a dict of RUN_COLUMNS: name (the scenario's),
+    path, status (the output's; "missing" without a file, "unreadable (...)" for a file that is
+    not a readable warpdem output, with NaN for the rest and the file's stem as name), bead_count,
+    packing_fraction (bulk, NaN in shallow beds), packing_fraction_global, depth_over_L = h_over_L
+    (h/L measured after settling), E [Pa], E_star = E / (rho_g g d), d [m], density [kg/m3], L [m],
+    D [m], rate [turn/s], turns, stationary_turns, depth_requested_over_L (scenario), pour
+    ("frictionless" or "frictional", see `pour`), mu_during_pour (the bead-bead friction of the
+    pour), scale = rho_g g L^2 D [N], analysed (the file holds the first-half-turn and stationary
+    analyses), the walls' share (wall_weight_fraction, side_wall_load_fraction: the module
+    docstring), and for w in (drag_first_half_turn, drag_stationary): w [N] and w_dimensionless,
+    w_dimensionless_bulk, w_spread [N] (the runner's summaries), w_std [N] and
+    w_std_dimensionless (standard deviation over bins of w_std_bin turns, see the module
+    docstring)."""
+    p = str(path)
+    row = dict.fromkeys(RUN_COLUMNS, NAN)
+    row.update(name=os.path.splitext(os.path.basename(p))[0], path=p, analysed=False)
+    if not os.path.exists(p):
+        return dict(row, status="missing")
+    try:
+        with open_run(p) as h:
+            row.update(_read_summary(h))
+    except (ConfigError, OSError) as exc:  # not a warpdem output, or a dataset its run is still writing
+        return dict(row, status=f"unreadable ({type(exc).__name__})")
+    return row
+
+
+def _read_summary(h) -> dict:
+    scn = scenario(h)
+    der, st, b = scn["derived"], scn["stirrer"], scn["beads"]
+    t, _, drag = rotation(h)
+    scale = der["drag_scale_grain"]
+    mu_pour = scn["fill"].get("mu_during_pour")
+    groups = h["analysis"] if "analysis" in h else {}
+    r = {
+        "name": scn["name"],
+        "status": attr(h, "status", "unknown"),
+        "bead_count": attr(h, "bead_count"),
+        "packing_fraction": attr(h, "packing_fraction"),
+        "packing_fraction_global": attr(h, "packing_fraction_global"),
+        "depth_over_L": attr(h, "depth_over_L"),
+        "wall_weight_fraction": attr(groups[STATIONARY], "wall_weight_fraction") if STATIONARY in groups else NAN,
+        "E": b["E"],
+        "E_star": der["E_star"],
+        "d": b["d"],
+        "density": b["density"],
+        "L": st["length"],
+        "D": st["diameter"],
+        "rate": st["rate"],
+        "turns": st["turns"],
+        "stationary_turns": der["stationary_turns"],
+        "depth_requested_over_L": st["depth"] / st["length"],
+        "h_over_L": attr(h, "depth_over_L"),
+        "pour": pour(scn),
+        "mu_during_pour": b["mu"] if mu_pour is None else mu_pour,
+        "scale": scale,
+        "analysed": FIRST in groups and STATIONARY in groups,
+    }
+    sel = windows(st["turns"], der["stationary_turns"], t)
+    for w in WINDOWS:
+        width = bin_width(w, der["stationary_turns"])
+        k = "drag_" + w
+        for suffix in ("", "_dimensionless", "_dimensionless_bulk", "_spread"):
+            r[k + suffix] = float(attr(h, k + suffix))
+        r[k + "_std"] = _std_over_bins(t, drag, sel[w], width)
+        r[k + "_std_dimensionless"] = r[k + "_std"] / scale
+        r[k + "_std_bin"] = width
+    count = r["bead_count"] if not math.isnan(r["bead_count"]) else der["bead_count"]
+    r["side_wall_load_fraction"] = _side_wall_load(h, sel["stationary"]) / (count * der["bead_mass"] * STANDARD_GRAVITY)
+    return r
+
+
+def _side_wall_load(h, sel) -> float:
+    """Mean side-wall load [N] over the rotation rows `sel`; NaN without rows or without the column."""
+    ts = h["timeseries"]
+    if "wall_load" not in ts or not sel.any():
+        return NAN
+    load = ts["wall_load"][:][ts["stage"][:] == ROTATE_ROW_STAGE]
+    return float(np.mean(load[sel]))
 
 
 def drag_table(paths) -> pd.DataFrame:
-    """One row per run or reduced file, in the order given (index 0, 1, ...), with columns:
-    name, path, status, E [Pa], E_star = E / (rho_g g d), d [m], density [kg/m3], L [m], D [m],
-    rate [turn/s], turns, stationary_turns, depth_requested_over_L (scenario), h_over_L
-    (measured after settling), packing_fraction (bulk, NaN in shallow beds), packing_fraction_global,
-    bead_count, pour ("frictionless" or "frictional", see `pour`), mu_during_pour (the bead-bead
-    friction of the pour), scale = rho_g g L^2 D [N], and for w in (drag_first_half_turn, drag_stationary):
-    w [N] and w_dimensionless, w_dimensionless_bulk, w_spread [N] (the runner's summaries), w_std
-    [N] and w_std_dimensionless (standard deviation over bins of w_std_bin turns, see the
-    module docstring)."""
-    return pd.DataFrame([_drag_row(p) for p in paths])
+    """One row per run or reduced file (run_summary), in the order given (index 0, 1, ...), with
+    the columns RUN_COLUMNS."""
+    return pd.DataFrame([run_summary(p) for p in paths], columns=list(RUN_COLUMNS))
 
 
 def _cell(v) -> str:
@@ -159,17 +251,20 @@ def _cell(v) -> str:
 
 
 def format_table(table, columns=TABLE_COLUMNS) -> str:
-    """The `columns` of a table as a markdown pipe table (floats to 4 significant digits),
-    for printing in a notebook; columns the table lacks are left empty."""
+    """The `columns` of a table as a markdown pipe table (floats to 4 significant digits; numbers
+    right-aligned, text left-aligned), for printing in a notebook and for `warpdem table`'s
+    table.md; columns the table lacks are left empty."""
     t = _table(table)
     body = [[_cell(r[c]) if c in t.columns else "" for c in columns] for _, r in t.iterrows()]
     lines = [list(columns), *body]
     widths = [max(len(row[i]) for row in lines) for i in range(len(columns))]
+    numeric = [c in t.columns and pd.api.types.is_numeric_dtype(t[c]) and not pd.api.types.is_bool_dtype(t[c]) for c in columns]
 
     def line(cells):
-        return "| " + " | ".join(c.rjust(w) for c, w in zip(cells, widths)) + " |"
+        return "| " + " | ".join(c.rjust(w) if n else c.ljust(w) for c, w, n in zip(cells, widths, numeric)) + " |"
 
-    return "\n".join([line(columns), "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|", *(line(r) for r in body)])
+    rule = "|" + "|".join("-" * (w + 1) + ":" if n else "-" * (w + 2) for w, n in zip(widths, numeric)) + "|"
+    return "\n".join([line(columns), rule, *(line(r) for r in body)])
 
 
 def _table(rows) -> pd.DataFrame:

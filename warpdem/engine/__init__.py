@@ -3,6 +3,7 @@
 It knows nothing of stirrers, scenarios or files; it imports warp and numpy alone."""
 
 from warpdem.engine.config import SimulationConfig
+from warpdem.engine.insertion import InsertionSchedule
 from warpdem.engine.materials import STANDARD_GRAVITY, Material, MaterialTable, hertz_coefficients, rayleigh_time
 from warpdem.engine.mesh import TriMesh, capped_cylinder, cylinder_container, disc, load_mesh, mesh_distance, rectangle
 from warpdem.engine.model import Model, ModelBuilder
@@ -31,4 +32,5 @@ __all__ = [
     "Control",
     "Contacts",
     "subset_state",
+    "InsertionSchedule",
 ]

@@ -71,8 +71,9 @@ class NeighborSearch:
         self.grid.dims = wp.vec3i(*[int(d) for d in dims])
         self.cell_size = cell
         ncell = int(np.prod(dims))
-        self.cell_start = wp.zeros(ncell, dtype=wp.int32, device=self.device)
-        self.cell_end = wp.zeros(ncell, dtype=wp.int32, device=self.device)
+        # one more entry: the sentinel cell of parked particles (kernels.insert), never visited
+        self.cell_start = wp.zeros(ncell + 1, dtype=wp.int32, device=self.device)
+        self.cell_end = wp.zeros(ncell + 1, dtype=wp.int32, device=self.device)
 
     def rebuild(self, from_stash: bool = False):
         """Re-sort particles along the grid, rebuild the lists, carry the history over.

@@ -21,13 +21,15 @@ import warp as wp
 
 import warpdem.engine.snapshot as snapshot
 from warpdem.engine.config import LOWER_SIDE_MAX_NEIGHBORS, SimulationConfig
+from warpdem.engine.controls import RuntimeParameters
+from warpdem.engine.insertion import Insertion, InsertionSchedule
 from warpdem.engine.model import Model
 from warpdem.engine.neighbors import NeighborSearch
 from warpdem.engine.snapshot import subset_state
 from warpdem.engine.state import Contacts, Control, State
 from warpdem.engine.views import HostViews
 from warpdem.errors import ConfigError, SimulationError
-from warpdem.kernels import diagnostics, integrate, mesh_contacts, particle_contacts, walls
+from warpdem.kernels import diagnostics, insert, integrate, mesh_contacts, particle_contacts, walls
 from warpdem.kernels.types import Flag, contact_record
 
 
@@ -40,16 +42,25 @@ class _ContactForces:
     mesh: wp.Launch | None
 
 
-class Simulation(HostViews):
+class Simulation(HostViews, RuntimeParameters):
     """Runs a `Model` forward in time with a fixed time step dt [s] (changeable: `set_dt`).
 
     model (immutable), state (State), control (Control), contacts (Contacts) and search
     (NeighborSearch) are the pieces every kernel wrapper takes."""
 
-    def __init__(self, model: Model, dt: float, config: SimulationConfig | None = None, check_initial: bool = True):
+    def __init__(
+        self,
+        model: Model,
+        dt: float,
+        config: SimulationConfig | None = None,
+        check_initial: bool = True,
+        insertion: InsertionSchedule | None = None,
+    ):
         """`check_initial=False` skips the error check of the set-up evaluation at t = 0, for a
         simulation whose state `restore_exact_state` replaces next (a resume mid-rotation: the
-        beads lie where the mesh, still at its initial pose here, was long ago)."""
+        beads lie where the mesh, still at its initial pose here, was long ago). `insertion`:
+        particles parked at their model positions until their scheduled step
+        (`warpdem.engine.insertion`)."""
         cfg = config or SimulationConfig()
         d_max = 2.0 * float(model.particle_radius_host.max())
         problems = cfg.problems(d_max)
@@ -64,6 +75,9 @@ class Simulation(HostViews):
         # the particle-force walk of the device (kernels.particle_contacts): the lower-id walk on the CPU
         self.lower_side = dev.is_cpu and cfg.max_neighbors <= LOWER_SIDE_MAX_NEIGHBORS
         self.state = State(model)
+        self._insertion = Insertion(insertion, model.particle_count, dev) if insertion is not None else None
+        if self._insertion is not None:
+            self._insertion.park(self.state)
         self.control = Control(model, dt, cfg.damping, cfg.max_overlap_fraction)
         self.contacts = Contacts(model, cfg, self.lower_side)
         self.search = NeighborSearch(model, self.state, self.contacts, cfg, self.skin)
@@ -100,6 +114,7 @@ class Simulation(HostViews):
         self._apply_mesh = mesh_contacts.apply_forces(m, st, c)
         self._wall_sums = walls.wall_sums(m, st, c, self.wall_force, self.wall_torque)
         self._diagnostics = diagnostics.diagnostics(m, st, c, self.diag_ke, self.diag_l, self.diag_contacts)
+        self._insert = insert.activate(m, st, self._insertion) if self._insertion is not None else None
 
     def _contact_force_launches(self, rec) -> _ContactForces:
         m, st, ctl, c = self.model, self.state, self.control, self.contacts
@@ -114,6 +129,7 @@ class Simulation(HostViews):
         """One velocity-Verlet step; `forces`: the launches of a recorded step's evaluation."""
         self._advance_clock()  # time, prescribed mesh motion, mesh pose
         self._kick_and_drift()  # v += a dt/2, w += alpha dt/2, x += v dt
+        _launch(self._insert)  # parked particles due at this step become active (and ask for a rebuild)
         self._rebuild_if_moved()  # Verlet list and mesh candidates, when something moved skin/2
         self._contact_forces(forces)  # particle-particle, particle-wall, particle-mesh
         self._kick()  # v += a dt/2, w += alpha dt/2 with the new forces
@@ -125,6 +141,7 @@ class Simulation(HostViews):
         self._advance_clock()
         self._kick_and_drift()
         for k in range(steps):
+            _launch(self._insert)
             self._rebuild_if_moved()
             self._contact_forces()
             if k < steps - 1:
@@ -232,6 +249,20 @@ class Simulation(HostViews):
             "contacts_mesh": int(c[2]),
         }
 
+    @property
+    def insertion(self) -> InsertionSchedule | None:
+        """The insertion schedule this simulation activates (None: none, or ended)."""
+        return self._insertion.schedule if self._insert is not None else None
+
+    def end_insertion(self):
+        """Stop launching the activation once every scheduled particle is active (the step
+        loses that launch; re-captures). Refused while particles are still parked."""
+        left = self.parked_count()
+        if left:
+            raise ConfigError([f"end_insertion: {left} particles are still parked; run past their insertion steps first"])
+        self._insert = None
+        self._graph = None
+
     def check(self):
         """Raise SimulationError if any device stop flag is set (one small device read)."""
         flags = self.state.flags.numpy()
@@ -256,54 +287,6 @@ class Simulation(HostViews):
         (SimulationConfig.mesh_stream; no effect on the CPU or without a mesh). Re-captures."""
         self._mesh_stream = wp.Stream(self.device) if (on and self.device.is_cuda and self._forces.mesh is not None) else None
         self._graph = None
-
-    @property
-    def dt(self) -> wp.array:
-        """The time step [s]: the control's one-element device array (`set_dt` changes it)."""
-        return self.control.dt
-
-    def set_dt(self, dt: float):
-        """Change the time step [s]; takes effect at the next step (also inside a captured graph)."""
-        self.control.set_dt(dt)
-
-    def set_pair(self, a, b, e: float | None = None, mu: float | None = None):
-        """Change the restitution and/or friction of a material pair during a run (validated
-        like MaterialTable.set_pair); the device tables are rewritten, graphs see the change."""
-        mats = self.control.materials
-        e0, mu0 = mats.pair(a, b)
-        mats.set_pair(a, b, e=e0 if e is None else e, mu=mu0 if mu is None else mu)
-        self.control.update_pairs()
-
-    def set_material(self, index, E: float | None = None, nu: float | None = None):
-        """Change a material's Young's modulus E [Pa] and/or Poisson ratio nu [-] during a run
-        (contact history is kept: springs are displacements [m]). The time step is not changed:
-        stiffening beads may need a smaller dt (`set_dt`, see materials.rayleigh_time)."""
-        mats = self.control.materials
-        k = mats.index(index)
-        old = mats.materials[k]
-        if old.density is not None and E == math.inf:
-            raise ConfigError([f"material '{old.name}' E = inf: only walls and meshes can be rigid"])
-        mats.replace(k, dataclasses.replace(old, E=old.E if E is None else float(E), nu=old.nu if nu is None else float(nu)))
-        self.control.update_pairs()
-
-    def set_gravity(self, g):
-        """Set the gravitational acceleration vector [m/s2]; takes effect at the next step."""
-        self.control.set_gravity(g)
-
-    @property
-    def gravity(self) -> np.ndarray:
-        """The gravitational acceleration vector [m/s2]."""
-        return self.control.gravity.numpy()[0].astype(np.float64)
-
-    def set_mesh_motion(self, mesh: int, omega: float | None = None, velocity=None):
-        """Set a mesh's angular velocity [rad/s] about its axis and/or its velocity [m/s]."""
-        self.control.set_mesh_motion(mesh, omega, velocity)
-
-    def set_external_forces(self, f):
-        """Constant external forces [N], (N, 3) in persistent-id order (or (3,) for all)."""
-        n = self.model.particle_count
-        f = np.broadcast_to(np.asarray(f, dtype=np.float64), (n, 3))
-        self.state.particle_f_ext.assign(f[self.state.particle_id.numpy()].astype(np.float32))
 
     # ------------------------------------------------------------------ saved states (snapshot.py)
     def get_state(self) -> dict:

@@ -41,6 +41,10 @@ _RENAMED = {
 # until the next step writes them)
 _OPTIONAL = ("contacts.wall_contact_force", "state.mesh_force", "state.mesh_torque")
 
+# arrays of later versions: an exact state written before them restores them as zero (no
+# particle parked)
+_ZERO_IF_ABSENT = ("state.particle_parked",)
+
 
 def get_state(sim) -> dict:
     """The complete dynamic state as numpy arrays in persistent-id order, contact history
@@ -167,12 +171,12 @@ def restore_exact_state(sim, d: dict):
     other storage dtypes, float32 velocities or radii: cast to the simulation's)."""
     d = {_RENAMED.get(k, k): v for k, v in d.items()}
     arrays = _exact_arrays(sim)
-    missing = sorted(set(arrays) - set(d) - set(_OPTIONAL))
+    missing = sorted(set(arrays) - set(d) - set(_OPTIONAL) - set(_ZERO_IF_ABSENT))
     if missing:
         raise ConfigError([f"exact state lacks {missing[:5]}: it was written by another model or version"])
     for k, a in arrays.items():
         if k not in d:
-            if k == "contacts.wall_contact_force":
+            if k == "contacts.wall_contact_force" or k in _ZERO_IF_ABSENT:
                 a.zero_()
             continue
         if tuple(d[k].shape[: a.ndim]) != tuple(a.shape):

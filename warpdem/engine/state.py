@@ -26,9 +26,10 @@ class State:
     particle_id[i] is the persistent id of slot i): positions [m] (float64), velocities [m/s] and
     angular velocities [rad/s] (`kernels.types.vec_v`), contact forces [N] and torques [N m], external forces [N], and
     the storage-order copies of the model's radius [m], inverse mass [1/kg], inverse inertia
-    [1/(kg m^2)] and material; mesh rotation angles [rad], translation offsets [m], world
-    vertex positions [m] and the force [N] and torque [N m] on each mesh at the last step; time
-    [s], step count, and the flags of the step (`kernels.types.Flag`)."""
+    [1/(kg m^2)] and material, and whether each particle is parked (`kernels.insert`); mesh
+    rotation angles [rad], translation offsets [m], world vertex positions [m] and the force
+    [N] and torque [N m] on each mesh at the last step; time [s], step count, and the flags of
+    the step (`kernels.types.Flag`)."""
 
     def __init__(self, model: Model):
         dev = self.device = model.device
@@ -44,6 +45,8 @@ class State:
         self.particle_inv_inertia = wp.clone(model.particle_inv_inertia)
         self.particle_material = wp.clone(model.particle_material)
         self.particle_id = wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32, device=dev)
+        # 1: allocated but not yet inserted (kernels.insert): fixed, outside the grid, no contacts
+        self.particle_parked = wp.zeros(n, dtype=wp.int32, device=dev)
         self.mesh_angle = wp.zeros(model.mesh_count, dtype=wp.float64, device=dev)
         self.mesh_offset = wp.zeros(model.mesh_count, dtype=wp.vec3d, device=dev)
         self.vertex_world = wp.zeros(model.mesh_vertex_count, dtype=wp.vec3d, device=dev)
@@ -67,6 +70,7 @@ class State:
             self.particle_inv_inertia,
             self.particle_material,
             self.particle_id,
+            self.particle_parked,
         ]
 
 

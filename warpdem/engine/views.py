@@ -35,6 +35,14 @@ class HostViews:
     def _by_id(self, arr) -> np.ndarray:
         return np.asarray(arr.numpy())[self._order()]
 
+    def parked_count(self) -> int:
+        """Particles still parked, waiting for their insertion step (one device read)."""
+        return int(np.count_nonzero(self.state.particle_parked.numpy()))
+
+    def parked(self) -> np.ndarray:
+        """(N,) bool, row k = particle id k: still parked (not yet inserted)."""
+        return self._by_id(self.state.particle_parked) != 0
+
     def positions(self) -> np.ndarray:
         """(N, 3) positions [m], float64, row k = particle with persistent id k."""
         return self._by_id(self.state.particle_x)

@@ -1,8 +1,9 @@
 """The experiment's hardware: container, stirrer and materials, bead insertion, and the
 simulations built from them for each stage.
 
-Bead insertion happens between simulations (a new `Simulation` with the added beads, the state
-and contact history carried over by persistent id), never inside the step loop.
+The lattice pour inserts beads between simulations (a new `Simulation` with the added beads,
+the state and contact history carried over by persistent id); the rain fill
+(warpdem.stirring.rain) builds a simulation with its beads parked until their step.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ import os
 
 import numpy as np
 
-from warpdem.engine import STANDARD_GRAVITY, ModelBuilder, Simulation, SimulationConfig, capped_cylinder, load_mesh, mesh_distance
+from warpdem.engine import STANDARD_GRAVITY, ModelBuilder, Simulation, SimulationConfig, capped_cylinder, load_mesh
 from warpdem.engine.mesh import segment_distance
 from warpdem.stirring.config import Scenario
+from warpdem.stirring.mesh_checks import clear_of_mesh
 
 FILL_STAGES = ("pour_below", "place_cylinder", "pour_above", "settle")
 POUR_STAGES = ("pour_below", "place_cylinder", "pour_above")
@@ -76,10 +78,11 @@ class Apparatus:
             else:
                 self.mats.replace(k, dataclasses.replace(self.mats.materials[k], E=E))
 
-    def build(self, positions, stage: str, with_mesh: bool, domain, restoring: bool = False) -> Simulation:
+    def build(self, positions, stage: str, with_mesh: bool, domain, restoring: bool = False, insertion=None) -> Simulation:
         """The simulation of `stage`: container, stirrer (with_mesh), beads at `positions`, the
         stage's moduli, time step and fill frictions; `restoring` skips the initial overlap check
-        (a checkpoint's state is loaded next)."""
+        (a checkpoint's state is loaded next); `insertion`: the beads parked until their step
+        (an engine InsertionSchedule, the rain fill)."""
         b = ModelBuilder(self.mats, gravity=(0.0, 0.0, -STANDARD_GRAVITY))
         b.add_plane((0, 0, 0), (0, 0, 1), self.floor)
         b.add_cylinder_wall((0, 0, 0), (0, 0, 1), self.der.container_radius, self.wall, inside=True)
@@ -97,7 +100,7 @@ class Apparatus:
             check_every=self.check_every,
         )
         self.scale_materials(self.softness(stage))
-        sim = Simulation(b.finalize(self.device), dt=self.dt(stage), config=cfg, check_initial=not restoring)
+        sim = Simulation(b.finalize(self.device), dt=self.dt(stage), config=cfg, check_initial=not restoring, insertion=insertion)
         if self.pour_friction(stage):
             sim.set_pair(self.bead, self.bead, mu=self.cfg.fill.mu_during_pour)
         if self.fill_wall_friction(stage):
@@ -112,10 +115,10 @@ class Apparatus:
         return ((-R - self.d, -R - self.d, -self.d), (R + self.d, R + self.d, zmax))
 
     def stirrer_clear(self, x: np.ndarray, gap: float) -> np.ndarray:
-        """Mask of the centres `x` farther than `gap` from the stirrer's surface."""
+        """Mask of the centres `x` [m] outside the stirrer and farther than `gap` [m] from its surface."""
         st = self.cfg.stirrer
         if st.stl:
-            return mesh_distance(x, self.stirrer.vertices, self.stirrer.triangles) > gap
+            return clear_of_mesh(x, self.stirrer.vertices, self.stirrer.triangles, gap)
         za = self.der.axis_height
         a, b = np.array([-st.length / 2, 0, za]), np.array([st.length / 2, 0, za])
         return segment_distance(x, a, b) > 0.5 * st.diameter + gap
@@ -145,9 +148,11 @@ class Apparatus:
         n = int(2 * R / s) + 1
         g = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2) - 0.5 * (n - 1)) * s
         g = g[np.hypot(g[:, 0], g[:, 1]) <= R]
-        st = self.cfg.stirrer
         za = self.der.axis_height
-        reach = math.hypot(0.5 * st.length, 0.5 * st.diameter) + self.radius + jit + 0.05 * self.d
+        # the layers the stirrer can reach: its farthest vertex from the pivot bounds them for any
+        # mesh, one larger than stirrer.length x stirrer.diameter included
+        far = float(np.max(np.linalg.norm(self.stirrer.vertices - np.array([0.0, 0.0, za]), axis=1)))
+        reach = far + self.radius + jit + 0.05 * self.d
         out = []
         z = z0
         total = 0

@@ -26,6 +26,8 @@ from pydantic_core import PydanticCustomError
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.engine.materials import RANGES, Material, MaterialTable, beta_from_restitution, rayleigh_time
 from warpdem.errors import ConfigError
+from warpdem.stirring import rain
+from warpdem.stirring.mesh_checks import stl_problems
 
 DT_STABILITY_LIMIT = 0.3  # dt above 0.3 T_R is refused (LIGGGHTS practice: 0.1-0.2 T_R)
 SAME_AS_BEADS = "same as beads"
@@ -120,10 +122,10 @@ class Stirrer(_Section):
     segments: Int = num(12, 1, 4096, doc="segments along the axis")
     stl: Str | None = text(
         None,
-        doc="mesh file (STL/OBJ) instead of the generated cylinder, path relative to the scenario file; "
-        "axis along x, centred on the origin",
+        doc="mesh file (STL/OBJ), a closed surface, instead of the generated cylinder: path relative to the scenario file, "
+        "in its folder; axis along x, centred on the origin; checked before the run (Mesh stirrers, docs/scenarios.md)",
     )
-    stl_scale: Num = num(1.0, 0.0, 1e6, lo_open=True, doc="factor from the file's units to metres")
+    stl_scale: Num = num(1.0, 0.0, 1e6, lo_open=True, doc="factor from the file's unit to metres (0.001 for millimetres)")
     depth: Num = num(..., 0.0, 1000.0, lo_open=True, unit="m", doc="depth h of the axis below the target free surface")
     rate: Num = num(0.5, 0.0, 100.0, lo_open=True, unit="turn/s", doc="rotation rate about the vertical axis")
     turns: Num = num(20.0, 0.0, 1e4, lo_open=True, unit="turn", doc="number of turns")
@@ -141,6 +143,11 @@ class Fill(_Section):
     count: Int | None = num(None, 1, 10**9, doc="bead count (default from the packing fraction)")
     lattice_spacing: Num = num(1.2, 1.05, 3.0, unit="d", doc="spacing of the insertion lattice")
     jitter: Num = num(0.02, 0.0, 0.02, unit="d", doc="random displacement of inserted beads (keeps spacing - 2 jitter > 1)")
+    method: Str = text("lattice", doc="lattice (each pour at once, from the lattice) or rain (beads inserted during the run)")
+    rain_rate: Num | None = num(None, 0.0, 1e9, lo_open=True, unit="beads/s", doc="rain: insertion rate (required for rain)")
+    rain_velocity: Num = num(0.0, 0.0, 100.0, unit="m/s", doc="rain: downward speed of the inserted beads")
+    rain_clearance: Num = num(5.0, 1.0, 1e4, unit="d", doc="rain: lowest centres of the slab above container.height")
+    rain_slab_thickness: Num | None = num(None, 0.0, 1e4, unit="d", doc="rain: height range of the centres (default: auto)")
     mu_during_pour: Num | None = num(
         None,
         0.0,
@@ -186,7 +193,9 @@ class Settle(_Section):
 
 
 class Output(_Section):
-    timeseries_every: Int = num(100, 1, 10**9, unit="steps", doc="one time-series row every this many steps")
+    timeseries_every: Int = num(
+        100, 1, 10**9, unit="steps", doc="one time-series row every this many steps (a multiple of engine.check_every, or less)"
+    )
     snapshot_every_turns: Num = num(0.5, 0.0, 1e4, unit="turn", doc="snapshot interval in turns (0: none)")
     stationary_turns: Num | None = num(
         None,
@@ -510,6 +519,14 @@ class Scenario:
                 )
             elif not os.path.exists(path):
                 problems.append(f"stirrer.stl = {st.stl!r}: file not found (looked for {path})")
+            else:
+                problems += stl_problems(st, self.base_dir, R_c, H, z_axis, d)
+        problems += rain.problems(fill, d, R_c, H, dt)
+        every, check = c.output.timeseries_every, c.engine.check_every
+        if every > check and every % check:  # rows are written between the blocks of check_every steps
+            problems.append(
+                f"output.timeseries_every = {every}: must be a multiple of engine.check_every = {check}, or less than it"
+            )
         m = b.density * v_bead
         g = STANDARD_GRAVITY
         stationary = c.output.stationary_turns or min(5.0, 0.5 * st.turns)

@@ -1,9 +1,10 @@
 """The stages of the stirring experiment (Guillard et al. 2015), one class each.
 
   1 pour_below      beads inserted on a loose jittered lattice fall and settle up to the
-                    level of the cylinder bottom
+                    level of the cylinder bottom (fill.method: rain: they rain in during the
+                    run from a slab above the container, warpdem.stirring.rain)
   2 place_cylinder  the stirrer mesh is added at rest; beads that would overlap it are removed
-  3 pour_above      the remaining beads are inserted above and fall around the cylinder
+  3 pour_above      the remaining beads are inserted above and fall around the cylinder (or rain)
   4 settle          until the mean kinetic energy per bead falls below settle.ke_per_bead;
                     then the free surface and packing fraction are measured
     stiffen         (fill.E_during_fill only) back to beads.E under raised gravity, then g
@@ -24,6 +25,7 @@ import time
 import numpy as np
 
 from warpdem.engine import STANDARD_GRAVITY, subset_state
+from warpdem.stirring import rain
 
 
 class Stage:
@@ -41,6 +43,8 @@ class PourBelow(Stage):
     name, row = "pour_below", 0
 
     def run(self, r):
+        if r.cfg.fill.method == "rain":
+            return rain.pour_below(r, self)
         if not r.meta["entered"]:
             x = r.lattice(r.der.beads_below_cylinder, r.app.radius + r.cfg.fill.jitter * r.d + 0.01 * r.d)
             top = float(x[:, 2].max())
@@ -56,12 +60,15 @@ class PlaceCylinder(Stage):
     name, row = "place_cylinder", 1
 
     def run(self, r):
-        st = r.sim.get_state()
-        x = st["particle_x"]
-        keep = np.nonzero(r.app.stirrer_clear(x, r.app.radius + 0.01 * r.d))[0]
-        removed = len(x) - len(keep)
-        r.make_sim(x[keep], True, r.domain)
-        r.sim.load_state(subset_state(st, keep))
+        if r.cfg.fill.method == "rain":
+            removed = rain.place_cylinder(r)
+        else:
+            st = r.sim.get_state()
+            x = st["particle_x"]
+            keep = np.nonzero(r.app.stirrer_clear(x, r.app.radius + 0.01 * r.d))[0]
+            removed = len(x) - len(keep)
+            r.make_sim(x[keep], True, r.domain)
+            r.sim.load_state(subset_state(st, keep))
         r.summary["beads_removed_at_placement"] = removed
         r.log.info(
             f"[2 place_cylinder] stirrer placed ({len(r.app.stirrer.triangles)} triangles); {removed} beads in its way removed"
@@ -72,6 +79,8 @@ class PourAbove(Stage):
     name, row = "pour_above", 2
 
     def run(self, r):
+        if r.cfg.fill.method == "rain":
+            return rain.pour_above(r, self)
         if not r.meta["entered"]:
             st = r.sim.get_state()
             x = st["particle_x"]

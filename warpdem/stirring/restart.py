@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from warpdem.engine import InsertionSchedule
 from warpdem.errors import ConfigError
 from warpdem.io.checkpoint import read_checkpoint
 from warpdem.io.output import TIMESERIES
@@ -119,7 +120,10 @@ def resume(run) -> None:
     for change in allowed:
         run.log.info(f"resuming with {change}")
     run.meta = {k: meta[k] for k in META_KEYS}  # the stage first: make_sim sets the fill frictions from it
-    run.make_sim(z["x_by_id"], meta["with_mesh"], tuple(tuple(c) for c in meta["domain"]), restoring=True)
+    domain = tuple(tuple(c) for c in meta["domain"])
+    run.make_sim(
+        z["x_by_id"], meta["with_mesh"], domain, restoring=True, insertion=InsertionSchedule.from_arrays(z, "insertion/")
+    )
     run.sim.restore_exact_state(pad_to_capacity(run.sim, {k[6:]: v for k, v in z.items() if k.startswith("exact/")}))
     run.record.rows = {k: z["ts/" + k].tolist() for k in TIMESERIES}
     run.rng.bit_generator.state = meta["rng"]

@@ -102,13 +102,14 @@ class Runner:
         return self.record.rows
 
     # ------------------------------------------------------------------ the simulation
-    def make_sim(self, positions, with_mesh: bool, domain, restoring: bool = False) -> Simulation:
-        """A new simulation for the current stage (Apparatus.build); it becomes `self.sim`."""
+    def make_sim(self, positions, with_mesh: bool, domain, restoring: bool = False, insertion=None) -> Simulation:
+        """A new simulation for the current stage (Apparatus.build; `insertion`: the rain's parked
+        beads, warpdem.stirring.rain); it becomes `self.sim`."""
         self.with_mesh = with_mesh
         self.domain = domain
         step = self.sim.step_count if self.sim is not None else 0
         try:
-            self.sim = self.app.build(positions, self.meta["stage"], with_mesh, domain, restoring=restoring)
+            self.sim = self.app.build(positions, self.meta["stage"], with_mesh, domain, restoring=restoring, insertion=insertion)
         except SimulationError as exc:  # the new simulation's own count starts at 0: the run's step is this one
             raise SimulationError(
                 [f"stage {self.meta['stage']}, placing its beads: {p}" for p in exc.problems], step=step
@@ -180,6 +181,8 @@ class Runner:
         )
         arrays = {"x_by_id": sim.positions()}
         arrays.update({"exact/" + k: v for k, v in sim.exact_state().items()})
+        if sim.insertion is not None:  # the rain's schedule: a resume builds the simulation with it
+            arrays.update(sim.insertion.to_arrays("insertion/"))
         arrays.update({"ts/" + k: np.asarray(v) for k, v in self.rows.items()})
         write_checkpoint(self.ckpt, meta, arrays)
         self.flush()
@@ -223,14 +226,14 @@ class Runner:
         self.meta.update(entered=True, stage_t0=self.sim.time, stage_step0=self.sim.step_count)
         self.checkpoint()
 
-    def settle_until(self, stage_index: int, min_time: float, label: str) -> bool:
-        """Run until the mean kinetic energy per bead < threshold (after min_time) or max_time,
-        checked every ~0.01 s counted from the stage start (so a resumed run checks at the
-        same steps). True when settled."""
+    def settle_until(self, stage_index: int, min_time: float, label: str, max_time: float | None = None) -> bool:
+        """Run until the mean kinetic energy per bead < threshold (after min_time) or max_time
+        (default settle.max_time), checked every ~0.01 s counted from the stage start (so a
+        resumed run checks at the same steps). True when settled."""
         sim = self.sim
         t0, s0 = self.meta["stage_t0"], self.meta["stage_step0"]
         thr = self.der.settle_ke_per_bead
-        max_time = self.cfg.settle.max_time
+        max_time = self.cfg.settle.max_time if max_time is None else max_time
         n = sim.model.particle_count
         chunk = max(self.every, int(round(0.01 / self.stage_dt() / self.every)) * self.every)
         t_wall = time.perf_counter()

@@ -279,8 +279,9 @@ def prepare(sweep: Sweep, out_dir: str) -> list[dict]:
         if not same:
             with open(paths["yaml"], "w") as fh:
                 fh.write(text)
+        replaced = p.copy_files(out_dir)
         status = output_status(paths["output"])
-        changed = existed and not same and status is not None
+        changed = existed and (not same or replaced) and status is not None
         rows.append({"name": p.name, "paths": paths, "status": status, "changed": changed})
     return rows
 

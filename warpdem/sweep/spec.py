@@ -24,9 +24,11 @@ of every point at once, each prefixed with the point's name.
 from __future__ import annotations
 
 import copy
+import filecmp
 import itertools
 import os
 import re
+import shutil
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -58,9 +60,29 @@ class Point:
     overrides: dict
     data: dict
     problems: list = field(default_factory=list)
+    # files the scenario names (its stirrer.stl): path as written in it -> the file it means
+    files: dict = field(default_factory=dict)
 
     def yaml_text(self) -> str:
         return yaml.safe_dump(self.data, sort_keys=False, default_flow_style=None)
+
+    def copy_files(self, out_dir: str) -> bool:
+        """Copy the files the scenario names into `out_dir`, where its scenario file is written,
+        so that the run reads them from its own folder as it does for a scenario file (and a
+        resume finds them there). Only a file whose content differs is rewritten; True when an
+        earlier copy was replaced (the point's scenario changed)."""
+        replaced = False
+        for rel, src in self.files.items():
+            dst = os.path.join(out_dir, rel)
+            if os.path.abspath(dst) == os.path.abspath(src):
+                continue
+            if os.path.exists(dst):
+                if filecmp.cmp(src, dst, shallow=False):
+                    continue
+                replaced = True
+            os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
+            shutil.copyfile(src, dst)
+        return replaced
 
     def paths(self, out_dir: str) -> dict:
         stem = os.path.join(out_dir, self.name)
@@ -303,6 +325,16 @@ def _combinations(spec: dict, problems: list) -> list:
     return [{k: v if k == NAME_KEY else _numbers(v) for k, v in c.items()} for c in combos]
 
 
+def _files(data: dict, base_dir: str) -> dict:
+    """The mesh a point's scenario names, relative to the base scenario's folder (where it is
+    validated); the point's copy of it goes beside the point's scenario file (Point.copy_files)."""
+    st = data.get("stirrer")
+    stl = st.get("stl") if isinstance(st, dict) else None
+    if not isinstance(stl, str) or os.path.isabs(stl):
+        return {}  # an absolute path is refused by the point's validation
+    return {stl: os.path.normpath(os.path.join(base_dir, stl))}
+
+
 def expand(spec: dict, sweep_path: str | None = None, validate: bool = True) -> Sweep:
     """The points of a sweep mapping (`sweep_path`: where relative paths start). Raises SweepError
     with every problem of the file and of its points (each point's prefixed with its name)."""
@@ -326,10 +358,6 @@ def expand(spec: dict, sweep_path: str | None = None, validate: bool = True) -> 
     renames = _mapping(spec, "names", problems)
     combos = _combinations(spec, problems)
     known = schema_keys()
-    # a relative mesh path of the base points at the base's directory, not at the output's
-    stl = base.get("stirrer", {}).get("stl") if isinstance(base.get("stirrer"), dict) else None
-    if isinstance(stl, str) and not os.path.isabs(stl):
-        base["stirrer"]["stl"] = os.path.normpath(os.path.join(base_dir, stl))
     # an unknown key is one problem of the sweep, not one per point
     bad_keys = set()
     for key in dict.fromkeys(list(common) + [k for c in combos for k in c if k != NAME_KEY]):
@@ -367,7 +395,7 @@ def expand(spec: dict, sweep_path: str | None = None, validate: bool = True) -> 
             if p:
                 point_problems.append(p)
         data["name"] = name
-        points.append(Point(name, overrides, data, point_problems))
+        points.append(Point(name, overrides, data, point_problems, _files(data, base_dir)))
     for old in renames:
         problems.append(f"names: {old!r} is not the name of any point (names: {', '.join(p.name for p in points)})")
     seen: dict[str, int] = {}

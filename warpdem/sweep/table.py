@@ -1,43 +1,31 @@
-"""The results table of a sweep: one row per point, its overrides and its run's summary.
+"""The results table of a study: one row per point, its overrides and its run's summary.
 
     df = collect("runs/loose")          # a pandas DataFrame
     write_table("runs/loose")           # DIR/table.csv and DIR/table.md (`warpdem table DIR`)
+    df, source = notebook_table("fig2") # what a notebook draws: results/, else the small CPU runs
 
 The points and their overrides come from DIR/*.sweep.json (one per sweep file run into DIR,
-written by `warpdem sweep`); without one, every DIR/*.h5 is a row without override columns. The summary is read from each output's
-root attributes (h5py only, no warpdem import): bead_count, packing_fraction(_global),
-depth_over_L (h/L measured after settling), drag_first_half_turn, drag_stationary [N] and their
-`_dimensionless` forms F / (rho_g g L^2 D). The walls' share:
-
-- `wall_weight_fraction`: the walls' share of the weight of the beads above the stirrer's axis,
-  from the stationary analysis (`warpdem analyze OUT --window stationary`:
-  analysis/stationary_rotating); NaN when the run has not been analysed.
-- `side_wall_load_fraction`: the side wall's vertical load on the beads (time series
-  `wall_load`) over the weight of all beads, averaged over the stationary window (the last
-  `stationary_turns` turns of the rotation); NaN without a rotation.
+written by `warpdem sweep`); without one (results/), every DIR/*.h5 is a point without
+overrides. Each point's summary is warpdem.analysis.tables.run_summary of DIR/NAME.h5 (one row
+of a run, computed there for every table): the columns after the name and the overrides are
+`SUMMARY_COLUMNS` (status, bead count, packing fractions, h/L, the drags and their
+dimensionless forms, the walls' share), then the rest of `RUN_COLUMNS` (the scenario's E, E*,
+pour, ..., the drags' spreads and standard deviations, whether the file is analysed).
 """
 
 from __future__ import annotations
 
 import glob
 import json
-import math
 import os
 
+import pandas as pd
+
+from warpdem.analysis import notebook_data
+from warpdem.analysis.tables import RUN_COLUMNS, SUMMARY_COLUMNS, drag_table, format_table
+
 MANIFEST = ".sweep.json"  # DIR/<sweep file's stem>.sweep.json: its points (several sweeps may share DIR)
-STANDARD_GRAVITY = 9.80665
-ROTATE_STAGE = 4  # timeseries/stage of the rotation rows
-SUMMARY = (
-    "bead_count",
-    "packing_fraction",
-    "packing_fraction_global",
-    "depth_over_L",
-    "drag_first_half_turn",
-    "drag_stationary",
-    "drag_first_half_turn_dimensionless",
-    "drag_stationary_dimensionless",
-)
-COLUMNS = ("name", "status") + SUMMARY + ("wall_weight_fraction", "side_wall_load_fraction")
+COLUMNS = ("name",) + SUMMARY_COLUMNS  # what table.md shows, with the override columns after the name
 NAN = float("nan")
 
 
@@ -55,57 +43,6 @@ def write_manifest(out_dir: str, points, stem: str = "sweep") -> str:
     with open(path, "w") as fh:
         fh.write(text)
     return path
-
-
-def _scalar(v):
-    if hasattr(v, "item") and getattr(v, "size", 1) == 1:
-        v = v.item()
-    if isinstance(v, bytes):
-        v = v.decode()
-    return v
-
-
-def summary(path: str) -> dict:
-    """The summary of one output file (NaN for what it lacks; status "missing" without a file)."""
-    row = {k: NAN for k in COLUMNS if k not in ("name", "status")}
-    if not os.path.exists(path):
-        return dict(row, status="missing")
-    import h5py  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
-
-    try:
-        with h5py.File(path, "r", locking=False) as h:
-            a = h.attrs
-            row["status"] = str(_scalar(a.get("status", "unknown")))
-            for k in SUMMARY:
-                if k in a:
-                    row[k] = _scalar(a[k])
-            g = h.get("analysis/stationary_rotating")
-            if g is not None and "wall_weight_fraction" in g.attrs:
-                row["wall_weight_fraction"] = float(_scalar(g.attrs["wall_weight_fraction"]))
-            row["side_wall_load_fraction"] = _side_wall_fraction(h, a, np)
-    except OSError as exc:
-        return dict(row, status=f"unreadable ({exc.__class__.__name__})")
-    return row
-
-
-def _side_wall_fraction(h, a, np) -> float:
-    ts = h.get("timeseries")
-    if ts is None or not all(k in ts for k in ("stage", "turns", "wall_load")) or "scenario" not in a:
-        return NAN
-    try:
-        scn = json.loads(_scalar(a["scenario"]))
-        derived = scn.get("derived", {})
-        window = derived.get("stationary_turns") or scn["output"].get("stationary_turns")
-        weight = float(_scalar(a.get("bead_count", derived.get("bead_count")))) * derived["bead_mass"] * STANDARD_GRAVITY
-    except (KeyError, TypeError, ValueError):
-        return NAN
-    rot = ts["stage"][:] == ROTATE_STAGE
-    turns, load = ts["turns"][:][rot], ts["wall_load"][:][rot]
-    if not turns.size or not window or not weight:
-        return NAN
-    sel = turns >= turns.max() - window
-    return float(np.mean(load[sel]) / weight) if sel.any() else NAN
 
 
 def _points(out_dir: str) -> list[dict]:
@@ -127,42 +64,48 @@ def _points(out_dir: str) -> list[dict]:
     return [{"name": n, "overrides": {}} for n in names]
 
 
-def collect(out_dir: str):
-    """A pandas DataFrame, one row per point of the sweep in `out_dir`: name, one column per
-    override key (dotted), status (missing before the point ran), then the summary (COLUMNS)."""
-    import pandas as pd  # noqa: PLC0415
-
+def collect(out_dir: str) -> pd.DataFrame:
+    """A pandas DataFrame, one row per point of the sweeps in `out_dir` (or per DIR/*.h5), in
+    the sweeps' order: name (the point's: DIR/NAME.h5), one column per override key (dotted),
+    then RUN_COLUMNS after the name (run_summary of DIR/NAME.h5: status "missing" before the
+    point ran)."""
     points = _points(out_dir)
     keys: list[str] = []
     for p in points:
         keys += [k for k in p["overrides"] if k not in keys]
-    rows = []
-    for p in points:
-        s = summary(os.path.join(out_dir, p["name"] + ".h5"))
-        row = {"name": p["name"]}
-        row.update({k: p["overrides"].get(k, NAN) for k in keys})
-        row.update(s)
-        rows.append(row)
-    cols = ["name"] + keys + [c for c in COLUMNS if c != "name"]
-    return pd.DataFrame(rows, columns=cols)
-
-
-def _md_value(v):
-    return "" if isinstance(v, float) and math.isnan(v) else v
+    runs = drag_table([os.path.join(out_dir, p["name"] + ".h5") for p in points])
+    overrides = pd.DataFrame([{k: p["overrides"].get(k, NAN) for k in keys} for p in points], columns=keys, index=runs.index)
+    names = pd.Series([p["name"] for p in points], index=runs.index, name="name", dtype=object)
+    return pd.concat([names, overrides, runs.drop(columns="name")], axis=1)
 
 
 def write_table(out_dir: str, df=None) -> tuple[str, str]:
-    """Write DIR/table.csv and DIR/table.md; their paths."""
+    """Write DIR/table.csv (every column of collect) and DIR/table.md (the name, the overrides
+    and the summary: COLUMNS); their paths."""
     df = collect(out_dir) if df is None else df
     csv, md = os.path.join(out_dir, "table.csv"), os.path.join(out_dir, "table.md")
     df.to_csv(csv, index=False)
-    try:
-        text = df.to_markdown(index=False, floatfmt=".4g")
-    except ImportError:  # tabulate missing: a plain pipe table
-        head = "| " + " | ".join(map(str, df.columns)) + " |"
-        rule = "|" + "---|" * len(df.columns)
-        body = ["| " + " | ".join(str(_md_value(v)) for v in r) + " |" for r in df.itertuples(index=False)]
-        text = "\n".join([head, rule] + body)
+    shown = [c for c in df.columns if c in COLUMNS or c not in RUN_COLUMNS]
     with open(md, "w") as fh:
-        fh.write(text + "\n")
+        fh.write(format_table(df, shown) + "\n")
     return csv, md
+
+
+def notebook_table(figure: str, log=print) -> tuple[pd.DataFrame, str]:
+    """(table, source) a notebook draws `figure` from ("fig2", "fig3", "fig4", "fig5" (Figs. 5
+    and 6), "fig7"): the complete rows of collect(results/) when they hold what the figure needs
+    (notebook_data.enough_for) and WARPDEM_NOTEBOOK_SMALL is not 1, source "results"; else the
+    rows of the small CPU runs of notebook_data.SMALL[figure] (run on first use and cached,
+    notebook_data.small_runs), source "small". Both have the columns of collect."""
+    notebook_data.check_figure(figure)
+    if os.environ.get("WARPDEM_NOTEBOOK_SMALL", "") == "1":
+        log(f"{figure}: WARPDEM_NOTEBOOK_SMALL=1: using the small CPU runs")
+    else:
+        results = notebook_data.results_dir()
+        found = collect(str(results))
+        found = found[found["status"] == "complete"].reset_index(drop=True)
+        if notebook_data.enough_for(figure, found):
+            log(f"{figure}: {len(found)} complete runs in {results}")
+            return found, "results"
+        log(f"{figure}: results/ has {len(found)} complete runs, not enough for this figure: using the small CPU runs")
+    return drag_table(notebook_data.small_runs(figure, log=log)), "small"
