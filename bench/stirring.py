@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -239,6 +240,26 @@ def time_stirring(run, how, skin, args, dev):
     }
 
 
+NAIVE_LINE = re.compile(r"naive step\s+beads=\s*(\d+)\s+([\d.]+) us/step\s+([\d.e+-]+) particle-steps/s")
+
+
+def run_naive(path, sizes, steps):
+    """The naive step (../shared/bench/naive_step.py) at the same sizes, in this call, before
+    warpdem's rows (a size cut off by a time limit still has its baseline): its output passed
+    through, and its rows [{beads, us_per_step, particle_steps_per_s}] parsed from it."""
+    print(f"naive step ({path}), same call:", flush=True)
+    out = subprocess.run([sys.executable, path, *[f"{n}:{max(1000, steps // 5)}" for n in sizes]], capture_output=True, text=True)
+    print(out.stdout + out.stderr, end="", flush=True)
+    return [
+        {"beads": int(m[1]), "us_per_step": float(m[2]), "particle_steps_per_s": float(m[3])}
+        for m in NAIVE_LINE.finditer(out.stdout)
+    ]
+
+
+def _fmt(v, spec):
+    return format(v, spec) if v is not None else format("-", ">" + spec.split(".")[0])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cuda:0")
@@ -267,10 +288,7 @@ def main():
     workdir = tempfile.mkdtemp(prefix="warpdem-bench-")
     bw = copy_bandwidth(dev, nbytes=(1 << 30) if dev.is_cuda else (1 << 26), reps=10 if dev.is_cuda else 3)
     sizes = [int(s) for s in args.beads.split(",")]
-    if args.naive:
-        # first, so that a size cut off by a time limit still has its baseline
-        print("naive step (../shared/bench/naive_step.py), same call:", flush=True)
-        subprocess.run([sys.executable, args.naive, *[f"{n}:{max(1000, args.steps // 5)}" for n in sizes]], check=False)
+    naive = run_naive(args.naive, sizes, args.steps) if args.naive else []
     rows = []
     skins = [float(k) for k in args.skins.split(",")]
     for n in sizes:
@@ -294,13 +312,13 @@ def main():
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
                 rows[-1]["walk"] = "lower-id" if run.sim.lower_side else "two-pass"
+                base = next((r["particle_steps_per_s"] for r in naive if r["beads"] == n), None)
+                rows[-1]["naive_particle_steps_per_s"] = base
+                rows[-1]["ratio_to_naive"] = rows[-1]["particle_steps_per_s"] / base if base else None
             if args.json:
                 with open(args.json, "w") as fh:
-                    json.dump(
-                        {"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "args": vars(args)},
-                        fh,
-                        indent=1,
-                    )
+                    data = {"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "naive_rows": naive}
+                    json.dump(dict(data, args=vars(args)), fh, indent=1)
     print(
         f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, "
         f"{args.steps} steps timed after {args.skip}"
@@ -308,13 +326,14 @@ def main():
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
     print(
         f"{'beads':>9} {'skin/d':>6} {'stream':>6} {'walk':>8} {'contacts/b':>10} {'nbrs/b':>7} {'rebuild/1k':>10} "
-        f"{'us/step':>9} {'p-steps/s':>10} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}"
+        f"{'us/step':>9} {'p-steps/s':>10} {'naive':>10} {'ratio':>5} {'MiB':>7} {'B/bead':>7} {'GB/s':>6} {'of copy':>7}"
     )
     for r in rows:
         print(
             f"{r['beads']:>9} {r['skin_d']:>6.3g} {r['mesh_stream']:>6} {r['walk']:>8} {r['contacts_per_bead']:>10.2f} "
             f"{r['neighbours_per_bead']:>7.2f} {r['rebuilds_per_1000']:>10.2f} {r['us_per_step']:>9.1f} "
-            f"{r['particle_steps_per_s']:>10.3e} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} "
+            f"{r['particle_steps_per_s']:>10.3e} {_fmt(r['naive_particle_steps_per_s'], '10.3e')} "
+            f"{_fmt(r['ratio_to_naive'], '5.2f')} {r['memory_MiB']:>7.0f} {r['bytes_per_bead_step']:>7.0f} "
             f"{r['implied_bandwidth'] / 1e9:>6.0f} "
             f"{r['implied_bandwidth'] / bw:>7.1%}"
         )

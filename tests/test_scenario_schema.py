@@ -14,6 +14,7 @@ from warpdem import ConfigError
 from warpdem.engine.materials import rayleigh_time
 from warpdem.stirring.config import Scenario, schema_markdown
 from warpdem.stirring.runner import Runner
+from warpdem.sweep.spec import load_sweep
 
 BASE = {
     "beads": {"d": 2e-3, "E": 5e6},
@@ -166,6 +167,17 @@ def test_pour_friction_is_set_during_pouring_and_restored(tmp_path):
 SHIPPED = sorted(
     p for p in (Path(__file__).resolve().parents[1] / "scenarios").glob("*/*.yaml") if not p.name.endswith(".sweep.yaml")
 )
+
+
+SWEEPS = sorted((Path(__file__).resolve().parents[1] / "scenarios").glob("*/*.sweep.yaml"))
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.name for p in SWEEPS])
+def test_shipped_sweeps_validate(path):
+    # every point of every sweep file in scenarios/ is a valid scenario (load_sweep validates
+    # them all and raises with every problem at once), named uniquely
+    points = load_sweep(str(path)).points
+    assert points and len({p.name for p in points}) == len(points)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[f"{p.parent.name}/{p.stem}" for p in SHIPPED])

@@ -236,8 +236,8 @@ FORMER = [
 
 def test_study_sweeps_make_the_former_study_scenarios():
     points = {}
-    for f in sorted(glob.glob(os.path.join(STUDY, "*.sweep.yaml"))):
-        for p in load_sweep(f).points:
+    for f in ("study_dense", "study_loose", "study_loose3"):
+        for p in load_sweep(os.path.join(STUDY, f + ".sweep.yaml")).points:
             assert p.name not in points
             points[p.name] = p
     assert sorted(points) == sorted(FORMER)
