@@ -77,12 +77,8 @@ class Runner:
         self.progress = Progress(self.log, progress_every or self.cfg.output.progress_every_seconds)
         self.d = self.cfg.beads.d
         self.every = self.cfg.output.timeseries_every
-        check_every = self.cfg.engine.check_every
-        self.block = min(check_every, self.every)
-        if self.every % self.block:
-            raise ConfigError(
-                [f"output.timeseries_every = {self.every}: must be a multiple of engine.check_every = {check_every}"]
-            )
+        # the scenario's validation makes timeseries_every a multiple of check_every, or less than it
+        self.block = min(self.cfg.engine.check_every, self.every)
         self.app = Apparatus(scenario, self.device, self.block)
         self.rng = np.random.default_rng(self.cfg.seed)
         self.meta = copy.deepcopy(NEW_META)
