@@ -13,6 +13,8 @@
 #             1e-9 d, seeds $SEEDS (default 1-4) side by side (bench/chaos_spread.py): the GPU's spread of the drag, against
 #             the CPU's in bench/RESULTS.md (issue 5's "same mean drag")
 #   suite     the engine tests on cuda:0
+#   study     a study sweep (default scenarios/study/study_rain.sweep.yaml) on cuda:0 for STUDY_WALL s, resumed
+#             by the next call on the warm machine; complete points analysed and reduced into $OUT
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -74,6 +76,23 @@ for part in "$@"; do
         python3 bench/stirring.py --device cuda:0 --beads ${PROFILE_BEADS:-350000} --steps 200 --skip 100 --split-reps 4 \
         --cache /tmp/warpdem-packings > "$OUT/ncu.txt" 2>&1
       grep -E "particle_forces|mesh_forces|integrate_|Duration|Registers Per|Achieved Occupancy|Theoretical Occupancy|Memory Throughput|DRAM Throughput|Compute \(SM\)|Block Limit" "$OUT/ncu.txt" | head -80 ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile)" ;;
+    study)
+      # a study sweep (STUDY, default issue 20's scenarios/study/study_rain.sweep.yaml) on cuda:0, into
+      # /tmp/study (kept while the machine stays warm: the next call resumes it), paused after
+      # STUDY_WALL seconds; the points completed are analysed and reduced into $OUT (what comes back).
+      # Needs the pydantic wheels in .whl/ and Dask's in .whl/sweep/ (docs/sweep.md)
+      python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl .whl/sweep/*.whl 2>&1 | tail -1
+      study=${STUDY:-scenarios/study/study_rain.sweep.yaml}
+      timeout $(( ${STUDY_WALL:-420} + 60 )) python3 -m warpdem sweep "$study" -o /tmp/study --device cuda:0 \
+        --max-wall ${STUDY_WALL:-420} 2>&1 | tee -a "$OUT/study.log" | tail -8
+      for h5 in /tmp/study/*.h5; do
+        name=$(basename "$h5" .h5)
+        [ -f "$OUT/$name.h5" ] && continue
+        if python3 -m warpdem info "$h5" 2>/dev/null | grep -q "status: complete"; then
+          for w in first-half-turn stationary; do python3 -m warpdem analyze "$h5" --window $w --device cuda:0 > /dev/null 2>&1; done
+          python3 -m warpdem reduce "$h5" "$OUT/$name.h5" && cp "/tmp/study/$name.log" "$OUT/" 2>/dev/null
+        fi
+      done ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile study)" ;;
   esac
 done
