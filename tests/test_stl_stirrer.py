@@ -16,6 +16,7 @@ import yaml
 from warpdem.errors import ConfigError
 from warpdem.stirring.apparatus import Apparatus
 from warpdem.stirring.config import Scenario, schema_markdown
+from warpdem.stirring.guards import check_memory
 
 trimesh = pytest.importorskip("trimesh")
 
@@ -218,3 +219,14 @@ def test_no_bead_ends_inside_a_mesh_stirrer(tmp_path):
             assert x[:, 2].max() > 0.016 - 0.008 + 0.003  # the bed covers the stirrer
             w = mesh_winding_number(x, s["stirrer_vertices"][:], s["stirrer_triangles"][:])
             assert np.all(np.abs(w) < 0.5)
+
+
+def test_memory_check_counts_the_mesh_triangles(tmp_path):
+    # the device-memory guard counts an STL stirrer's triangles (a 12-triangle box here) and
+    # names stirrer.stl when they do not fit; with room to spare the same scenario passes
+    scn = _scenario(tmp_path, (0.004, 0.016, 0.004))
+    with pytest.raises(ConfigError) as err:
+        check_memory(scn, "cpu", memory=1)
+    text = "\n".join(err.value.problems)
+    assert "stirrer.stl = 'stirrer.stl': 12 triangles" in text, text
+    check_memory(scn, "cpu", memory=1 << 30)

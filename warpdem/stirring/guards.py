@@ -7,6 +7,7 @@ import os
 
 import warp as wp
 
+from warpdem.engine.mesh import load_mesh
 from warpdem.errors import ConfigError, SimulationError
 from warpdem.stirring.config import Scenario
 
@@ -74,7 +75,12 @@ def check_memory(scenario: Scenario, device, memory: int | None = None) -> None:
     )
     limit = MEMORY_SHARE * (device_memory(device) if memory is None else memory)
     st = c.stirrer
-    triangles = 0 if st.stl is not None else 2 * st.facets * st.segments + 2 * st.facets
+    if st.stl is not None:  # the scenario's validation has read the file already: it exists and loads
+        triangles = len(load_mesh(os.path.join(scenario.base_dir, st.stl), scale=st.stl_scale).triangles)
+        mesh_key = f"stirrer.stl = {st.stl!r}"
+    else:
+        triangles = 2 * st.facets * st.segments + 2 * st.facets
+        mesh_key = f"stirrer.facets x stirrer.segments = {st.facets} x {st.segments}"
     n = scenario.derived.bead_count
     need = n * per_bead + triangles * BYTES_PER_TRIANGLE
     if need <= limit:
@@ -94,10 +100,7 @@ def check_memory(scenario: Scenario, device, memory: int | None = None) -> None:
             f"{key}: {n} beads need about {n * per_bead / gib:.3g} GiB {where}; at most about {max(most, 0)} beads fit"
         )
     if triangles * BYTES_PER_TRIANGLE > 0.5 * limit:
-        problems.append(
-            f"stirrer.facets x stirrer.segments = {st.facets} x {st.segments}: {triangles} triangles need about "
-            f"{triangles * BYTES_PER_TRIANGLE / gib:.3g} GiB {where}"
-        )
+        problems.append(f"{mesh_key}: {triangles} triangles need about {triangles * BYTES_PER_TRIANGLE / gib:.3g} GiB {where}")
     raise ConfigError(problems)
 
 
