@@ -145,3 +145,18 @@ def test_what_each_figure_needs():
     assert notebook_data.enough_for("fig3", moduli) and not notebook_data.enough_for("fig2", moduli)
     assert not notebook_data.enough_for("fig2", pd.DataFrame(columns=list(tables.RUN_COLUMNS)))
     assert np.isnan(tables.run_summary("nosuch.h5")["drag_stationary"])
+
+
+def test_the_row_has_the_axis_profile_of_the_stationary_analysis():
+    # z_drop / L and the pressure just above the stirrer, P / (rho_g g L), of every analysed
+    # file in results/ are those of the Fig. 6b table (tables.bubble_table), and files written
+    # before fill.method existed are lattice pours
+    paths = notebook_data.find_results()
+    rows = tables.drag_table(paths).set_index("name")
+    bubbles = tables.bubble_table(paths).set_index("name")
+    assert len(bubbles) >= 5
+    for name, b in bubbles.iterrows():
+        r = rows.loc[name]
+        assert _same(r["z_drop_over_L"], b["z_drop_over_L"]), name
+        assert r["pressure_above_stirrer_dimensionless"] == pytest.approx(b["pressure_above_stirrer_dimensionless"], rel=1e-12)
+    assert set(rows["fill_method"]) == {"lattice"}

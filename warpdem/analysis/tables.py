@@ -95,6 +95,8 @@ SUMMARY_COLUMNS = (
     "drag_stationary_dimensionless",
     "wall_weight_fraction",
     "side_wall_load_fraction",
+    "fill_method",
+    "z_drop_over_L",
 )
 # every column of a run's row (run_summary), in order
 RUN_COLUMNS = (
@@ -117,6 +119,7 @@ RUN_COLUMNS = (
         "mu_during_pour",
         "scale",
         "analysed",
+        "pressure_above_stirrer_dimensionless",
     )
     + tuple(f"drag_{w}{s}" for w in WINDOWS for s in ("_dimensionless_bulk", "_spread", "_std", "_std_dimensionless", "_std_bin"))
 )
@@ -167,7 +170,9 @@ def run_summary(path) -> dict:
     ("frictionless" or "frictional", see `pour`), mu_during_pour (the bead-bead friction of the
     pour), scale = rho_g g L^2 D [N], analysed (the file holds the first-half-turn and stationary
     analyses), the walls' share (wall_weight_fraction, side_wall_load_fraction: the module
-    docstring), and for w in (drag_first_half_turn, drag_stationary): w [N] and w_dimensionless,
+    docstring), fill_method (lattice or rain), z_drop_over_L and
+    pressure_above_stirrer_dimensionless = P / (rho_g g L) from the stationary analysis (NaN
+    without it), and for w in (drag_first_half_turn, drag_stationary): w [N] and w_dimensionless,
     w_dimensionless_bulk, w_spread [N] (the runner's summaries), w_std [N] and
     w_std_dimensionless (standard deviation over bins of w_std_bin turns, see the module
     docstring)."""
@@ -214,7 +219,13 @@ def _read_summary(h) -> dict:
         "mu_during_pour": b["mu"] if mu_pour is None else mu_pour,
         "scale": scale,
         "analysed": FIRST in groups and STATIONARY in groups,
+        "fill_method": scn["fill"].get("method", "lattice"),
     }
+    if STATIONARY in groups and "axis_profile" in groups[STATIONARY]:
+        g = groups[STATIONARY]
+        r["z_drop_over_L"] = _z_drop(h, scn, g) / st["length"]
+        pressure_scale = b["density"] * STANDARD_GRAVITY * st["length"]  # rho_g g L [Pa]
+        r["pressure_above_stirrer_dimensionless"] = attr(g, "pressure_above_stirrer") / pressure_scale
     sel = windows(st["turns"], der["stationary_turns"], t)
     for w in WINDOWS:
         width = bin_width(w, der["stationary_turns"])
@@ -366,6 +377,15 @@ def field_reference(rows) -> pd.Series:
     return stiff.iloc[best]
 
 
+def _z_drop(h, scn, g) -> float:
+    """z_drop [m] of an analysis group's axis profile (warpdem.analysis.fields.z_drop; NaN
+    without a pressure minimum above the stirrer)."""
+    a = g["axis_profile"]
+    zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
+    za, D = scn["derived"]["axis_height"], scn["stirrer"]["diameter"]
+    return find_z_drop(a["z"][:], a["pressure"][:], a["valid"][:].astype(bool), za, D, zs, float(attr(g, "radius")))
+
+
 def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
     """One row per file with analysis/<group> (Fig. 6b and the wall load of Section IV), sorted
     by (E, h_over_L): name, path, E, E_star, h_over_L, axis_over_L, z_drop_over_L,
@@ -380,10 +400,8 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
                 continue
             scn, L, D, scale = geometry(h)
             g = h["analysis"][group]
-            a = g["axis_profile"]
             za = scn["derived"]["axis_height"]
-            zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
-            z_drop = find_z_drop(a["z"][:], a["pressure"][:], a["valid"][:].astype(bool), za, D, zs, float(attr(g, "radius")))
+            z_drop = _z_drop(h, scn, g)
             rows.append(
                 {
                     "name": scn["name"],
