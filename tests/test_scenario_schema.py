@@ -12,7 +12,8 @@ import pytest
 
 from warpdem import ConfigError
 from warpdem.engine.materials import rayleigh_time
-from warpdem.stirring.config import Scenario, schema_markdown
+from warpdem.stirring.config import Scenario
+from warpdem.stirring.keys_doc import schema_markdown
 from warpdem.stirring.runner import Runner
 from warpdem.sweep.spec import load_sweep
 
@@ -55,7 +56,7 @@ def test_minimal_scenario_resolves_defaults():
 
 def test_docs_key_table_is_the_schema():
     # docs/scenarios.md carries the table generated from the model: regenerate it with
-    # python -c "from warpdem.stirring.config import schema_markdown; print(schema_markdown())"
+    # python -c "from warpdem.stirring.keys_doc import schema_markdown; print(schema_markdown())"
     docs = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
     assert schema_markdown() in docs
 

@@ -15,8 +15,9 @@ import yaml
 
 from warpdem.errors import ConfigError
 from warpdem.stirring.apparatus import Apparatus
-from warpdem.stirring.config import Scenario, schema_markdown
+from warpdem.stirring.config import Scenario
 from warpdem.stirring.guards import check_memory
+from warpdem.stirring.keys_doc import schema_markdown
 
 trimesh = pytest.importorskip("trimesh")
 
