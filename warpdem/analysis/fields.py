@@ -24,6 +24,7 @@ import re
 import numpy as np
 
 from warpdem.analysis.coarse import Grid, coarse_grain, from_snapshot, principal_stresses, rotation_z
+from warpdem.analysis.runfile import pressure_scale
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
 from warpdem.io.output import open_output
@@ -176,7 +177,7 @@ def analyze(
             "bubble_size": zd - za,
             "bubble_size_over_L": (zd - za) / L,
             "pressure_above_stirrer": p_cyl,
-            "pressure_scale_rho_g_L": scn["beads"]["density"] * STANDARD_GRAVITY * L,
+            "pressure_scale_rho_g_L": pressure_scale(scn),
             "wall_weight_fraction": float(np.nanmean(wall_fraction)),
         }
         gname = f"analysis/{wname}_{frame}"

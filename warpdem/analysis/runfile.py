@@ -45,11 +45,15 @@ def rotation(h) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ts["turns"][:][rot], ts["time"][:][rot], ts["drag_force"][:][rot]
 
 
+def pressure_scale(scn) -> float:
+    """rho_g g L [Pa], the pressure scale of a run's scenario (as stored in its file)."""
+    return scn["beads"]["density"] * STANDARD_GRAVITY * scn["stirrer"]["length"]
+
+
 def geometry(h) -> tuple[dict, float, float, float]:
     """(scenario, L [m], D [m], rho_g g L [Pa]: the pressure scale) of an open run file."""
     scn = scenario(h)
-    L, D, rho = scn["stirrer"]["length"], scn["stirrer"]["diameter"], scn["beads"]["density"]
-    return scn, L, D, rho * STANDARD_GRAVITY * L
+    return scn, scn["stirrer"]["length"], scn["stirrer"]["diameter"], pressure_scale(scn)
 
 
 def analysis_groups(path) -> list[str]:

@@ -48,7 +48,17 @@ import numpy as np
 import pandas as pd
 
 from warpdem.analysis.fields import z_drop as find_z_drop
-from warpdem.analysis.runfile import FIRST, ROTATE_ROW_STAGE, STATIONARY, attr, geometry, open_run, rotation, scenario
+from warpdem.analysis.runfile import (
+    FIRST,
+    ROTATE_ROW_STAGE,
+    STATIONARY,
+    attr,
+    geometry,
+    open_run,
+    pressure_scale,
+    rotation,
+    scenario,
+)
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.errors import ConfigError
 from warpdem.stirring.measure import bin_width, binned, windows
@@ -224,8 +234,7 @@ def _read_summary(h) -> dict:
     if STATIONARY in groups and "axis_profile" in groups[STATIONARY]:
         g = groups[STATIONARY]
         r["z_drop_over_L"] = _z_drop(h, scn, g) / st["length"]
-        pressure_scale = b["density"] * STANDARD_GRAVITY * st["length"]  # rho_g g L [Pa]
-        r["pressure_above_stirrer_dimensionless"] = attr(g, "pressure_above_stirrer") / pressure_scale
+        r["pressure_above_stirrer_dimensionless"] = attr(g, "pressure_above_stirrer") / pressure_scale(scn)
     sel = windows(st["turns"], der["stationary_turns"], t)
     for w in WINDOWS:
         width = bin_width(w, der["stationary_turns"])

@@ -53,12 +53,6 @@ class Slab:
     fall: float  # [m] how far a batch falls in one period
 
 
-def _period(thickness: float, v0: float, d: float) -> float:
-    """The shortest batch period [s]: a batch falls thickness + d, v0 t + g t^2 / 2 = thickness + d."""
-    g = STANDARD_GRAVITY
-    return (-v0 + math.sqrt(v0 * v0 + 2 * g * (thickness + d))) / g
-
-
 def slab(fill, d: float, container_radius: float, height: float, dt: float) -> Slab:
     """The slab and batch period of `fill` (the `fill` section's rain keys) for beads of
     diameter d [m] in a container of radius [m] filled to `height` [m], time step dt [s]."""
@@ -69,7 +63,8 @@ def slab(fill, d: float, container_radius: float, height: float, dt: float) -> S
     z_bot = height + fill.rain_clearance * d
 
     def make(thickness):
-        steps = max(1, math.ceil(_period(thickness, v0, d) / dt))
+        # the shortest batch period: a batch falls thickness + d
+        steps = max(1, math.ceil(fall_time(thickness + d, v0) / dt))
         period = steps * dt
         batch = rate * period
         fall = v0 * period + 0.5 * STANDARD_GRAVITY * period**2
