@@ -82,8 +82,19 @@ def test_notebook_runs_and_draws(path, notebook_env):
 def test_series_by_pour():
     """The notebooks draw runs of one modulus poured two ways (fill.mu_during_pour) as separate
     series, and the fields of the stiffest modulus' pour with the most runs."""
-    assert tables.pour({"fill": {"mu_during_pour": 0.0}}) == "frictionless"
-    assert tables.pour({"fill": {"mu_during_pour": None}}) == tables.pour({"fill": {"mu_during_pour": 0.3}}) == "frictional"
+
+    def scn(wall_mu=0.0, walls_mu=0.5, **fill):
+        return {"beads": {"mu": 0.5}, "walls": {"mu": walls_mu}, "fill": {"side_wall_mu_during_fill": wall_mu, **fill}}
+
+    assert tables.pour(scn(mu_during_pour=0.0)) == "frictionless"
+    assert tables.pour(scn(mu_during_pour=None)) == tables.pour(scn(mu_during_pour=0.3)) == "frictional"
+    # the rain and the lattice controls of the rain study are three series, wall friction a fourth
+    assert tables.pour(scn(method="rain")) == "rain"
+    assert tables.pour(scn(method="lattice")) == "frictional"
+    assert tables.pour(scn(0.5, method="rain")) == "rain + wall friction"
+    # no fill.side_wall_mu_during_fill: the side wall has walls.mu throughout (the dense runs of results/)
+    assert tables.pour(scn(None, mu_during_pour=0.0)) == "frictionless + wall friction"
+    assert tables.pour(scn(None, walls_mu=0.0, mu_during_pour=0.0)) == "frictionless"
 
     def row(E, h, p):
         return {"name": f"{p}_{E:g}_{h:g}", "E": E, "depth_requested_over_L": h, "h_over_L": h + 0.1, "pour": p}

@@ -30,9 +30,12 @@ The walls' share of the weight, two ways:
   `wall_load` [N]) over the weight of all beads, averaged over the stationary window of the drag
   (the last `stationary_turns` turns of the scenario's `turns`); NaN before the rotation reaches it.
 
-The pour of a run (`pour`, from its scenario's fill.mu_during_pour): "frictionless" when the
-beads were poured without bead-bead friction (fill.mu_during_pour = 0: a dense bed),
-"frictional" otherwise (a looser bed). Runs of one modulus poured two ways are two series.
+The pour of a run (`pour`, from its scenario's fill): "rain" when the beads were rained in
+(fill.method rain), else "frictionless" when they were poured from the lattice without
+bead-bead friction (fill.mu_during_pour = 0: a dense bed), "frictional" otherwise (a looser
+bed); " + wall friction" is appended when the side wall had friction during the fill
+(fill.side_wall_mu_during_fill, default walls.mu, default beads.mu). Runs of one modulus
+poured two ways are two series.
 
 The selections (distinct_runs, depth_series, stiffness_series, field_reference) take a table
 or anything pandas makes one of (a list of dicts); rows may lack `pour` ("" for all) and
@@ -65,6 +68,7 @@ from warpdem.stirring.measure import bin_width, binned, windows
 
 __all__ = [
     "POURS",
+    "WALL_FRICTION",
     "pour",
     "drag_vs_turns",
     "run_summary",
@@ -80,7 +84,9 @@ __all__ = [
     "RUN_COLUMNS",
 ]
 
-POURS = ("frictionless", "frictional")  # the values of a row's `pour`
+# the values of a row's `pour`, each with or without WALL_FRICTION appended
+POURS = ("rain", "frictionless", "frictional")
+WALL_FRICTION = " + wall friction"
 # the columns format_table prints by default
 TABLE_COLUMNS = (
     "name",
@@ -137,11 +143,20 @@ NAN = float("nan")
 
 
 def pour(scn: dict) -> str:
-    """How the run's beads were poured, from its resolved scenario: "frictionless" with
-    fill.mu_during_pour = 0 (the dense pour), else "frictional" (with bead friction: default
-    beads.mu, or a positive fill.mu_during_pour)."""
-    mu = scn.get("fill", {}).get("mu_during_pour")
-    return "frictionless" if mu is not None and float(mu) == 0.0 else "frictional"
+    """How the run's beads were poured, from its resolved scenario: "rain" (fill.method rain),
+    else "frictionless" with fill.mu_during_pour = 0 (the dense lattice pour), else "frictional"
+    (with bead friction: default beads.mu, or a positive fill.mu_during_pour); WALL_FRICTION
+    appended when the side wall's friction during the fill (fill.side_wall_mu_during_fill,
+    default walls.mu, default beads.mu) is positive."""
+    fill = scn.get("fill", {})
+    if fill.get("method") == "rain":
+        kind = "rain"
+    else:
+        mu = fill.get("mu_during_pour")
+        kind = "frictionless" if mu is not None and float(mu) == 0.0 else "frictional"
+    mus = (fill.get("side_wall_mu_during_fill"), scn.get("walls", {}).get("mu"), scn.get("beads", {}).get("mu", 0.5))
+    wall_mu = next(m for m in mus if m is not None)
+    return kind + WALL_FRICTION if float(wall_mu) > 0.0 else kind
 
 
 def _std_over_bins(t, drag, sel, width):
@@ -177,7 +192,7 @@ def run_summary(path) -> dict:
     packing_fraction (bulk, NaN in shallow beds), packing_fraction_global, depth_over_L = h_over_L
     (h/L measured after settling), E [Pa], E_star = E / (rho_g g d), d [m], density [kg/m3], L [m],
     D [m], rate [turn/s], turns, stationary_turns, depth_requested_over_L (scenario), pour
-    ("frictionless" or "frictional", see `pour`), mu_during_pour (the bead-bead friction of the
+    ("rain", "frictionless" or "frictional", maybe + wall friction: see `pour`), mu_during_pour (the bead-bead friction of the
     pour), scale = rho_g g L^2 D [N], analysed (the file holds the first-half-turn and stationary
     analyses), the walls' share (wall_weight_fraction, side_wall_load_fraction: the module
     docstring), fill_method (lattice or rain), z_drop_over_L and
@@ -341,7 +356,7 @@ def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[
     """(requested h/L, rows sorted by E) for the requested depth holding the most Young's moduli
     (at least `min_points`; ties: the deepest), as in Fig. 3 (h/L = 3.7); (nan, an empty
     table) if none. by_pour: the rows of one pour only (the (depth, pour) holding the most
-    moduli; ties: the deepest, then the frictionless pour). One run per modulus
+    moduli; ties: the deepest, then the rain, then the frictionless pour). One run per modulus
     (`distinct_runs`: the longest)."""
     t = distinct_runs(rows)
     if t.empty:
@@ -352,7 +367,7 @@ def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[
     for hl, p in dict.fromkeys(groups):
         sel = np.array([g == (hl, p) for g in groups])
         n = len({c[0] for c, s in zip(cfg, sel) if s})
-        rank = (n, hl, p == "frictionless")
+        rank = (n, hl, p.startswith("rain"), p.startswith("frictionless"))
         if n >= min_points and (best is None or rank > best[0]):
             best = (rank, hl, t[sel].sort_values("E", kind="stable"))
     return (best[1], best[2]) if best else (float("nan"), t.iloc[:0])
