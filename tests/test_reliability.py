@@ -471,7 +471,7 @@ def test_engine_messages_name_scenario_keys_and_the_stage():
 def test_a_stage_that_fails_placing_its_beads_names_the_run_step(tmp_path):
     # a stage builds a new simulation (whose own count starts at 0): the error has the run's step
     r = Runner(Scenario(_small()), str(tmp_path / "x.h5"), device="cpu")
-    r.sim = type("Previous", (), {"step_count": 1234})()
+    r.sim = type("Previous", (), {"step_count": 1234, "particle_steps_run": 0})()
     r.meta["stage"] = "pour_above"
     z = r.der.axis_height + 0.004
     with pytest.raises(SimulationError) as err:

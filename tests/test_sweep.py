@@ -130,6 +130,38 @@ def test_table_has_one_row_per_point(swept):
     assert main(["table", swept["out"]]) == 0 and main(["table", os.path.join(swept["out"], "nosuch")]) == 2
 
 
+def test_each_call_records_its_particle_steps(swept):
+    """DIR/calls.jsonl: one line per call that ran points (the paused one, the full one; not
+    the call with nothing to run), each point's particle-steps of that call, turns and rate,
+    and the call's aggregate rate (issue 22's scaling report)."""
+    import h5py  # noqa: PLC0415
+
+    with open(os.path.join(swept["out"], "calls.jsonl")) as fh:
+        records = [json.loads(line) for line in fh]
+    assert len(records) == 2
+    assert [(p["name"], p["state"]) for p in records[0]["points"]] == [(NAMES[0], "paused")]
+    full = records[1]
+    assert sorted(p["name"] for p in full["points"]) == sorted(NAMES) and {p["state"] for p in full["points"]} == {"complete"}
+    assert full["workers"] == 2 and full["devices"] and all(d.startswith("cpu") for d in full["devices"])
+    for p in full["points"]:
+        assert p["particle_steps"] > 0 and p["wall"] > 0 and p["rate"] == pytest.approx(p["particle_steps"] / p["wall"], rel=0.01)
+        assert p["turns"] == pytest.approx(FAST["stirrer.turns"], abs=0.01)
+        if p["name"] == NAMES[0]:
+            continue  # resumed: its attempt re-ran the steps after its checkpoint
+        with h5py.File(os.path.join(swept["out"], p["name"] + ".h5"), "r") as h:
+            beads = int(h.attrs["bead_count"])
+            step = h["timeseries/step"][:]
+            stage = h["timeseries/stage"][:]
+            assert int(h.attrs["attempt_particle_steps"]) == p["particle_steps"]
+        # every step ran at most the final bead count (the pours insert in parts), the rotation all of it
+        rotation = step[stage == 4]
+        assert beads * (rotation[-1] - rotation[0]) <= p["particle_steps"] <= beads * step[-1]
+    assert full["particle_steps"] == sum(p["particle_steps"] for p in full["points"])
+    assert full["aggregate_rate"] == pytest.approx(full["particle_steps"] / full["wall"], rel=0.01)
+    assert 0 < full["gpus_busy"] <= full["workers"] * 1.25
+    assert any(line.startswith("sweep: this call ran 4 points on 2 workers") for line in swept["lines"]["run"])
+
+
 def test_bad_points_are_refused_before_anything_runs(tmp_path):
     bad = _sweep_file(
         tmp_path / "bad.sweep.yaml",

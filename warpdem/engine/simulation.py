@@ -91,6 +91,8 @@ class Simulation(HostViews, RuntimeParameters):
         self.diag_contacts = wp.zeros(3, dtype=wp.int32, device=dev)
         self._rec_on = None
         self._recorded_forces = None
+        # particle-steps launched by this object (particle count times steps), for throughput reports
+        self.particle_steps_run = 0
         self._record_launches()
         self._graph = None
         self.set_mesh_stream(cfg.mesh_stream is None or cfg.mesh_stream)
@@ -209,6 +211,7 @@ class Simulation(HostViews, RuntimeParameters):
             else:
                 self._block(k)
             done += k
+            self.particle_steps_run += self.model.particle_count * k
             self.check()
 
     def record_step(self) -> dict:
@@ -222,6 +225,7 @@ class Simulation(HostViews, RuntimeParameters):
             self._recorded_forces = self._contact_force_launches(self._rec_on)
         self._rec_on.count.zero_()
         self._step(self._recorded_forces)
+        self.particle_steps_run += self.model.particle_count
         self.check()
         r = self._rec_on
         k = min(int(r.count.numpy()[0]), r.kind.shape[0])

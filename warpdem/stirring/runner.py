@@ -87,6 +87,8 @@ class Runner:
         self.domain = None
         self._last_ckpt_wall = time.monotonic()
         self._last_ckpt_step = 0
+        self._started = time.monotonic()
+        self._particle_steps_of_old_sims = 0  # this attempt's, by the simulations of earlier stages
 
     @property
     def summary(self) -> dict:
@@ -104,6 +106,8 @@ class Runner:
         self.with_mesh = with_mesh
         self.domain = domain
         step = self.sim.step_count if self.sim is not None else 0
+        if self.sim is not None:
+            self._particle_steps_of_old_sims += self.sim.particle_steps_run
         try:
             self.sim = self.app.build(positions, self.meta["stage"], with_mesh, domain, restoring=restoring, insertion=insertion)
         except SimulationError as exc:  # the new simulation's own count starts at 0: the run's step is this one
@@ -153,9 +157,17 @@ class Runner:
     def write_header(self) -> None:
         self.record.header(self.device_text)
 
+    def attempt(self) -> dict:
+        """This process's share of the run (the sweep's throughput report, warpdem.sweep.calls):
+        attempt_particle_steps, the particle-steps launched (each simulation's particle count
+        times its steps), and attempt_wall_seconds [s] since the runner was made."""
+        ps = self._particle_steps_of_old_sims + (self.sim.particle_steps_run if self.sim is not None else 0)
+        return {"attempt_particle_steps": int(ps), "attempt_wall_seconds": time.monotonic() - self._started}
+
     def flush(self, status: str | None = None) -> None:
-        """The time series so far, the summary and the stage (and `status`) to the output."""
-        self.record.flush(self.summary, self.meta["stage"], status=status)
+        """The time series so far, the summary, this attempt's counts and the stage (and
+        `status`) to the output."""
+        self.record.flush(dict(self.summary, **self.attempt()), self.meta["stage"], status=status)
 
     def snapshot(self, contacts: dict) -> None:
         """snapshots/<n> of the current step (Record.snapshot)."""

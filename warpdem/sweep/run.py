@@ -25,6 +25,7 @@ import sys
 import time
 import uuid
 
+from warpdem.sweep import calls
 from warpdem.sweep.spec import Sweep, SweepError, load_sweep
 from warpdem.sweep.table import write_manifest, write_table
 
@@ -122,6 +123,7 @@ def run_point(
         wall = time.time() - t0
         fh.write(f"sweep: {time.strftime('%Y-%m-%d %H:%M:%S')} end {name}: exit status {rc} after {wall:.1f} s\n")
     status = output_status(out)
+    done = calls.attempt(out, since=t0)
     if rc == 0 and status == "complete":
         state = "complete"
     elif rc == EXIT_PAUSED:
@@ -141,6 +143,9 @@ def run_point(
         "host": host,
         "status": status,
         "error": log_tail(log) if state == "failed" else "",
+        "particle_steps": done["particle_steps"],
+        "turns": done["turns"],
+        "gpu": done["device"],
     }
 
 
@@ -375,7 +380,8 @@ def run_sweep(
     except Exception:  # noqa: BLE001  (a worker that cannot: its tasks will say why)
         pass
     # --max-wall bounds the whole sweep: a point started later gets the time left
-    deadline = time.time() + max_wall if max_wall is not None else None
+    started = time.time()
+    deadline = started + max_wall if max_wall is not None else None
     for r in todo:
         kw = {"resources": {RESOURCE: 1}} if slotted else {}
         f = client.submit(
@@ -419,6 +425,10 @@ def run_sweep(
         log("sweep: interrupted; the running points stop with a checkpoint (the same command resumes them)")
     finally:
         _shutdown(client if own_client else None, own_cluster, list(pending) if interrupted else [])
+    record = calls.summarise(results, time.time() - started, started, os.uname().nodename, slots)
+    if record["points"]:
+        calls.append(out_dir, record)
+        log(calls.line(record))
     try:
         csv, _ = write_table(out_dir)
         log(f"sweep: results table {csv} (and table.md)")
