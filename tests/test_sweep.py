@@ -162,6 +162,31 @@ def test_each_call_records_its_particle_steps(swept):
     assert any(line.startswith("sweep: this call ran 4 points on 2 workers") for line in swept["lines"]["run"])
 
 
+def test_call_record_tells_the_gpus_apart():
+    """Local workers each see their GPU as cuda:0: the record names CUDA_VISIBLE_DEVICES; two
+    runs of 1e9 particle-steps/s side by side for 100 s of a 100 s call keep 2 workers busy."""
+    from warpdem.sweep import calls  # noqa: PLC0415
+
+    def ran(name, gpu):
+        return {
+            "name": name,
+            "state": "paused",
+            "wall": 100.0,
+            "particle_steps": 10**11,
+            "turns": 1.5,
+            "gpu": "cuda:0 (NVIDIA H100 80GB HBM3)",
+            "visible_devices": gpu,
+            "skipped": False,
+        }
+
+    deferred = {"name": "c", "state": "deferred", "wall": 0.0, "skipped": True}
+    rec = calls.summarise([ran("a", "0"), ran("b", "1"), deferred], wall=100.0, start=0.0, host="h", workers=2)
+    assert [p["name"] for p in rec["points"]] == ["a", "b"]
+    assert rec["devices"] == [f"cuda:0 (NVIDIA H100 80GB HBM3) [CUDA_VISIBLE_DEVICES={k}]" for k in (0, 1)]
+    assert rec["particle_steps"] == 2 * 10**11 and rec["aggregate_rate"] == rec["mean_point_rate"] * 2 == 2e9
+    assert rec["gpus_busy"] == 2.0 and rec["start"] == "1970-01-01T00:00:00Z"
+
+
 def test_bad_points_are_refused_before_anything_runs(tmp_path):
     bad = _sweep_file(
         tmp_path / "bad.sweep.yaml",

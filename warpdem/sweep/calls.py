@@ -3,7 +3,7 @@
 One JSON line per call in DIR/calls.jsonl (appended, never rewritten):
 
     {"start": "2026-12-17T18:00:00Z", "wall": 612.3, "host": ..., "workers": 8,
-     "devices": ["cuda:0 (NVIDIA H100 80GB HBM3)", ...],
+     "devices": ["cuda:0 (NVIDIA H100 80GB HBM3) [CUDA_VISIBLE_DEVICES=0]", ...],
      "points": [{"name", "state", "device", "wall", "particle_steps", "rate", "turns"}, ...],
      "particle_steps": ..., "aggregate_rate": ..., "mean_point_rate": ..., "gpus_busy": ...}
 
@@ -54,11 +54,14 @@ def summarise(results: list[dict], wall: float, start: float, host: str, workers
     points = []
     for r in (r for r in results if not r.get("skipped")):
         ps = int(r.get("particle_steps", 0))
+        device = r.get("gpu") or r.get("device") or ""
+        if device and r.get("visible_devices"):  # a local worker's GPU: every one is its cuda:0
+            device += f" [CUDA_VISIBLE_DEVICES={r['visible_devices']}]"
         points.append(
             {
                 "name": r["name"],
                 "state": r["state"],
-                "device": r.get("gpu") or r.get("device") or "",
+                "device": device,
                 "wall": round(float(r.get("wall", 0.0)), 1),
                 "particle_steps": ps,
                 "rate": ps / r["wall"] if r.get("wall") else 0.0,

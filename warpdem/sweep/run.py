@@ -146,6 +146,7 @@ def run_point(
         "particle_steps": done["particle_steps"],
         "turns": done["turns"],
         "gpu": done["device"],
+        "visible_devices": os.environ.get("CUDA_VISIBLE_DEVICES", ""),
     }
 
 
