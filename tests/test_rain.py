@@ -13,6 +13,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from util import pausing_runner
 
 import warpdem as wd
 from warpdem.engine import InsertionSchedule
@@ -259,19 +260,6 @@ def test_stirring_with_the_rain_fill_end_to_end(rain_run):
     print(f"tiny rain run: {rain_run['seconds']:.1f} s, packing fraction (global) {s['packing_fraction_global']:.4f}")
 
 
-class _PauseAtStep(Runner):
-    """Pauses (as --max-wall does) at the first checkpoint chance at or after `pause_step`."""
-
-    def __init__(self, *args, pause_step, **kw):
-        super().__init__(*args, max_wall=1e9, **kw)
-        self.pause_step = pause_step
-
-    def maybe_checkpoint(self):
-        if self.sim.step_count >= self.pause_step:
-            self.stop_at = 0.0
-        super().maybe_checkpoint()
-
-
 def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path):
     # paused inside pour_above with beads still parked: the checkpoint carries the schedule,
     # the resumed run continues it and ends bitwise where the uninterrupted run did
@@ -279,7 +267,7 @@ def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path):
     pause = (s["rain_above_first_step"] + s["rain_above_last_step"]) // 2
     scn = Scenario.from_yaml(str(rain_run["yaml"]))
     out = str(tmp_path / "paused.h5")
-    r = _PauseAtStep(scn, out, device="cpu", pause_step=pause)
+    r = pausing_runner(scn, out, pause, device="cpu")
     assert r.run()["paused"]
     assert r.meta["stage"] == "pour_above" and r.sim.parked_count() > 0
     resumed = Runner(scn, out, device="cpu").run(resume=True)

@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from util import pausing_runner
 
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.io.checkpoint import read_checkpoint, write_checkpoint
@@ -215,19 +216,6 @@ def test_max_wall_pauses_with_a_checkpoint_and_resumes_bitwise(tiny_run, tmp_pat
             np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:n], err_msg=k)
 
 
-class _PauseAtStep(Runner):
-    """Pauses (as --max-wall does) at the first checkpoint chance at or after `pause_step`."""
-
-    def __init__(self, *args, pause_step, **kw):
-        super().__init__(*args, max_wall=1e9, **kw)
-        self.pause_step = pause_step
-
-    def maybe_checkpoint(self):
-        if self.sim.step_count >= self.pause_step:
-            self.stop_at = 0.0  # the budget is spent now
-        super().maybe_checkpoint()
-
-
 def test_pause_on_a_settle_check_step_resumes_bitwise(tiny_run, tmp_path):
     # A pause lands on a step where the settling loop checks the kinetic energy only now and
     # then by chance (a CI run paused on the step where the pour's check succeeds and resumed
@@ -240,7 +228,7 @@ def test_pause_on_a_settle_check_step_resumes_bitwise(tiny_run, tmp_path):
     out = str(tmp_path / "paused.h5")
     scn = Scenario.from_yaml(str(tiny_run["yaml"]))
     for resume, at in ((False, step[last_pour]), (True, step[last_pour + 3])):
-        r = _PauseAtStep(scn, out, device="cpu", pause_step=int(at))
+        r = pausing_runner(scn, out, int(at), device="cpu")
         assert r.run(resume=resume).get("paused")
         assert r.sim.step_count == at
     with h5py.File(tiny_run["out"]) as a, h5py.File(out) as b:

@@ -83,3 +83,17 @@ def beads_on_turntable(device, check_every=100, **cfg):
         device, n_side=6, layers=6, seed=3, lift=lift, extra=turntable, config=wd.SimulationConfig(check_every=check_every, **cfg)
     )
     return sim
+
+
+def pausing_runner(scenario, output, pause_step, **kw):
+    """A stirring Runner that pauses (as --max-wall does) at its first checkpoint chance at or
+    after step `pause_step`; `kw` go to Runner."""
+    from warpdem.stirring.runner import Runner  # noqa: PLC0415  (the stirring layer needs pydantic; the engine tests do not)
+
+    class PauseAtStep(Runner):
+        def maybe_checkpoint(self):
+            if self.sim.step_count >= pause_step:
+                self.stop_at = 0.0  # the budget is spent now
+            super().maybe_checkpoint()
+
+    return PauseAtStep(scenario, output, max_wall=1e9, **kw)
