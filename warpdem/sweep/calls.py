@@ -62,7 +62,7 @@ def summarise(results: list[dict], wall: float, start: float, host: str, workers
                 "name": r["name"],
                 "state": r["state"],
                 "device": device,
-                "wall": round(float(r.get("wall", 0.0)), 1),
+                "wall": float(r.get("wall", 0.0)),
                 "particle_steps": ps,
                 "rate": ps / r["wall"] if r.get("wall") else 0.0,
                 "turns": round(float(r.get("turns", 0.0)), 4),
@@ -74,7 +74,7 @@ def summarise(results: list[dict], wall: float, start: float, host: str, workers
     mean_rate = sum(rates) / len(rates) if rates else 0.0
     return {
         "start": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(start)),
-        "wall": round(wall, 1),
+        "wall": wall,
         "host": host,
         "workers": workers,
         "devices": sorted({p["device"] for p in points if p["device"]}),
