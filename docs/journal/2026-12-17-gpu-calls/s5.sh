@@ -1,4 +1,5 @@
-# a short call: HEAD and the float32 copy at 350k (issue 17's cost), then the XR/UNROLL variant, then rain on CUDA
+# a short call: HEAD and the float32 copy at 350k (issue 17's cost), then the variants (float32 prefilter + UNROLL,
+# XR + UNROLL), then rain on CUDA
 set -u
 export PYTHONUNBUFFERED=1
 L=/tmp/logs5; mkdir -p $L
@@ -11,6 +12,11 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 B="--device cuda:0 --beads 350000 --steps 2000 --skip 300 --split-reps 10 --cache /tmp/pk --mesh-stream on"
 (cd .devwarp/head && timeout $(cap 200) python3 bench/stirring.py $B --json $L/head.json > $L/head.log 2>&1); echo "head: $(grep 'particle-steps/s, ' $L/head.log | tail -1)"; pack
 (cd .devwarp/f32 && timeout $(cap 80) python3 bench/stirring.py $B --json $L/f32.json > $L/f32.log 2>&1); echo "f32: $(grep 'particle-steps/s, ' $L/f32.log | tail -1)"; pack
-(cd .devwarp/dev && WD_LANES=1 WD_FASTDIST=0 WD_MORTON=0 WD_UNROLL=1 WD_XR=1 timeout $(cap 80) python3 bench/stirring.py $B --json $L/L1_F0_M0_U1_X1.json > $L/L1_F0_M0_U1_X1.log 2>&1); echo "UX: $(grep 'particle-steps/s, ' $L/L1_F0_M0_U1_X1.log | tail -1)"; pack
-WARPDEM_TEST_DEVICE=cuda:0 timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_rain.py -k parked > $L/pytest_rain_cuda.log 2>&1; tail -2 $L/pytest_rain_cuda.log; pack
+for v in ${VARIANTS5:-"1 0 0 1 2" "1 0 0 1 1"}; do
+  set -- $v; tag="L$1_F$2_M$3_U$4_X$5"
+  [ $(left) -lt 60 ] && { echo "skip $tag: time"; continue; }
+  (cd .devwarp/dev && WD_LANES=$1 WD_FASTDIST=$2 WD_MORTON=$3 WD_UNROLL=$4 WD_XR=$5 timeout $(cap 80) python3 bench/stirring.py $B --json $L/$tag.json > $L/$tag.log 2>&1)
+  echo "$tag: $(grep 'particle-steps/s, ' $L/$tag.log | tail -1)"; pack
+done
+[ $(left) -gt 50 ] && WARPDEM_TEST_DEVICE=cuda:0 timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_rain.py -k parked > $L/pytest_rain_cuda.log 2>&1; tail -2 $L/pytest_rain_cuda.log; pack
 echo "left $(left) s" | tee -a $L/gpu.txt; pack
