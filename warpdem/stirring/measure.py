@@ -40,6 +40,13 @@ def packing_fraction(
     return float(np.sum(sel) * math.pi * d**3 / 6 / vol) if height > 4 * d else float("nan")
 
 
+def packing_fraction_text(phi: float) -> str:
+    """`packing_fraction`'s value for a log line: "0.593 (bulk)", or why it is NaN."""
+    if math.isfinite(phi):
+        return f"{phi:.3f} (bulk)"
+    return "n/a in bulk (less than 4 d of bed between the 3 d margins, outside the stirrer's band)"
+
+
 def global_packing_fraction(
     n: int, z_surface: float, d: float, container_radius: float, stirrer_diameter: float, stirrer_length: float
 ) -> float:

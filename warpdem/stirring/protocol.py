@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from warpdem.engine import STANDARD_GRAVITY, subset_state
-from warpdem.stirring import rain
+from warpdem.stirring import measure, rain
 
 
 class Stage:
@@ -108,8 +108,7 @@ class Settle(Stage):
         settled = r.settle_until(self.row, 0.0, "4 settle")
         summ = r.summary
         summ.update(r.measure_bed(), settled=bool(settled), depth_requested=r.cfg.stirrer.depth)
-        bulk = summ["packing_fraction"]
-        bulk = f"{bulk:.3f} (bulk)" if math.isfinite(bulk) else "n/a in bulk (less than 4 d of bed outside the stirrer's band)"
+        bulk = measure.packing_fraction_text(summ["packing_fraction"])
         r.log.info(
             f"[4 settle] free surface at {summ['free_surface_height']:.4g} m, packing fraction {bulk}, "
             f"{summ['packing_fraction_global']:.3f} (global), axis depth h = {summ['depth']:.4g} m "

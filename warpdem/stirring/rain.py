@@ -243,8 +243,7 @@ def pour_below(r, stage) -> None:
     phi = measure.packing_fraction(x, zs, r.d, r.der.container_radius, -1e9, 0.0)
     r.summary.update(rain_below_inserted=r.sim.model.particle_count - r.sim.parked_count(), rain_below_packing_fraction=phi)
     r.sim.end_insertion()
-    bulk = f"{phi:.3f} (bulk)" if np.isfinite(phi) else "n/a in bulk (less than 4 d of column between the 3 d margins)"
-    r.log.info(f"[1 pour_below] rained column: free surface {zs:.4g} m, packing fraction {bulk}")
+    r.log.info(f"[1 pour_below] rained column: free surface {zs:.4g} m, packing fraction {measure.packing_fraction_text(phi)}")
 
 
 def place_cylinder(r) -> int:
