@@ -25,6 +25,8 @@ mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee "$OUT/gpu.txt"
 git log -1 --format='commit %H %cd' 2>/dev/null | tee -a "$OUT/gpu.txt"
+# the run's own dependencies that the machine lacks (pydantic, tqdm, trimesh: bench/device_wheels.sh)
+[ -d .devwarp/wheels/run ] && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .devwarp/wheels/run/*.whl 2>&1 | tail -1
 for part in "$@"; do
   echo "== $part"
   case $part in
@@ -80,8 +82,8 @@ for part in "$@"; do
       # a study sweep (STUDY, default issue 20's scenarios/study/study_rain.sweep.yaml) on cuda:0, into
       # /tmp/study (kept while the machine stays warm: the next call resumes it), paused after
       # STUDY_WALL seconds; the points completed are analysed and reduced into $OUT (what comes back).
-      # Needs the pydantic wheels in .whl/ and Dask's in .whl/sweep/ (docs/sweep.md)
-      python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl .whl/sweep/*.whl 2>&1 | tail -1
+      # Dask and pandas for the sweep: .devwarp/wheels/sweep (bench/device_wheels.sh), carried
+      python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .devwarp/wheels/sweep/*.whl 2>&1 | tail -1
       study=${STUDY:-scenarios/study/study_rain.sweep.yaml}
       timeout $(( ${STUDY_WALL:-420} + 60 )) python3 -m warpdem sweep "$study" -o /tmp/study --device cuda:0 \
         --max-wall ${STUDY_WALL:-420} 2>&1 | tee -a "$OUT/study.log" | tail -8
