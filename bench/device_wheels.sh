@@ -13,7 +13,10 @@ dl() { pip download -q --no-deps --python-version 3.12 --platform manylinux2014_
   > /tmp/device_wheels.log 2>&1; }
 get() {  # get DIR PACKAGE...: this venv's version, else the newest built for 3.12
   dir=$1; shift
-  for p in "$@"; do dl "$dir" "$p==$(ver "$p")" >/dev/null || { echo "$p: taking the newest for 3.12"; dl "$dir" "$p"; }; done
+  for p in "$@"; do
+    dl "$dir" "$p==$(ver "$p")" || { echo "$p: taking the newest for 3.12"; dl "$dir" "$p"; } \
+      || { echo "device_wheels.sh: no wheel of $p for Python 3.12 (pip's output: /tmp/device_wheels.log)" >&2; exit 1; }
+  done
 }
 # the run: scenario validation, progress bars, mesh files
 get .devwarp/wheels/run pydantic pydantic_core annotated_types typing_inspection typing_extensions tqdm trimesh
