@@ -5,7 +5,10 @@ L = 20 d, L/D = 6, h/L = 3.9, 832 triangles, 0.5 turn/s) is scaled by (N / N_pap
 in every length except d, filled by the scenario runner with soft beads (fill.E_during_fill,
 large dt, frictionless pour) and stiffened to the target E (the runner's stiffen stage), or
 loaded from --cache. The stirrer is started, --skip steps are run, and --steps stirring
-steps are timed (captured graphs of --check-every steps on CUDA, timed with device events).
+steps are timed with device events. On CUDA both are rounded up to whole graphs of
+engine.check_every = 1000 steps, at least one each: the skip captures the graph, so that the
+timed steps are replays only (a capture inside the timed steps adds about 1 s, with the GPU
+idle, at 350,000 beads).
 
     python bench/stirring.py --device cuda:0 --beads 50000,350000,1000000 --naive .devwarp/naive_step.py
     python bench/stirring.py --device cpu --beads 2000,10000 --steps 2000 --skip 200
@@ -200,26 +203,39 @@ def copy_bandwidth(device, nbytes=1 << 30, reps=10):
     return 2 * nbytes * reps / c.seconds
 
 
+def whole_graphs(sim, steps):
+    """`steps` rounded up to whole captured graphs, at least one (CUDA with graphs), else as given:
+    Simulation.run launches a remainder shorter than a graph eagerly, and captures the graph at
+    its first whole one."""
+    block = sim.config.check_every
+    if not (sim.device.is_cuda and sim.config.use_graph):
+        return steps
+    return max(1, -(-steps // block)) * block
+
+
 def time_stirring(run, how, skin, args, dev):
     """One table row: start the stirrer on the runner's packing, skip, time, split."""
     sim = run.sim
     n_real = sim.model.particle_count
     print(f"[{n_real} beads, skin {skin:g} d] {how}; dt = {sim.dt.numpy()[0]:.3g} s", flush=True)
     sim.set_mesh_motion(0, omega=run.der.omega)
-    sim.run(args.skip)
+    skip, steps = whole_graphs(sim, args.skip), whole_graphs(sim, args.steps)
+    if (skip, steps) != (args.skip, args.steps):
+        print(f"[{n_real} beads] on CUDA: {skip} steps skipped, {steps} timed (whole graphs of {sim.config.check_every})")
+    sim.run(skip)
     wp.synchronize_device(dev)
     r0 = sim.rebuilds
     with Clock(dev) as c:
-        sim.run(args.steps)
+        sim.run(steps)
     el = c.seconds
     dg = sim.diagnostics()
     drag = 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.cfg.stirrer.length  # [N], before the split's extra launches
     split = kernel_split(sim, args.split_reps)
     bpb, nbr = bytes_per_bead_step(sim)
-    ps = n_real * args.steps / el
-    rb = 1000 * (sim.rebuilds - r0) / args.steps
+    ps = n_real * steps / el
+    rb = 1000 * (sim.rebuilds - r0) / steps
     print(
-        f"[{n_real} beads, skin {skin:g} d] {ps:.3e} particle-steps/s, {el / args.steps * 1e6:.1f} us/step, "
+        f"[{n_real} beads, skin {skin:g} d] {ps:.3e} particle-steps/s, {el / steps * 1e6:.1f} us/step, "
         f"drag {drag:.3g} N; split (us): " + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in split.items()),
         flush=True,
     )
@@ -229,13 +245,14 @@ def time_stirring(run, how, skin, args, dev):
         "contacts_per_bead": 2 * dg["contacts_particle"] / n_real + (dg["contacts_wall"] + dg["contacts_mesh"]) / n_real,
         "neighbours_per_bead": nbr,
         "rebuilds_per_1000": rb,
-        "us_per_step": el / args.steps * 1e6,
+        "us_per_step": el / steps * 1e6,
+        "steps_timed": steps,
         "particle_steps_per_s": ps,
         "memory_MiB": array_bytes(sim) / 2**20,
         "bytes_per_bead_step": bpb,
         "implied_bandwidth": bpb * ps,
         "split_us": {k: v * 1e6 for k, v in split.items()},
-        "turns_timed": args.steps * sim.dt.numpy()[0] * 0.5,
+        "turns_timed": steps * sim.dt.numpy()[0] * 0.5,
         "drag_N": drag,
     }
 
@@ -321,7 +338,7 @@ def main():
                     json.dump(dict(data, args=vars(args)), fh, indent=1)
     print(
         f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, "
-        f"{args.steps} steps timed after {args.skip}"
+        f"{args.steps} steps timed after {args.skip}" + (" (rounded up to whole graphs)" if dev.is_cuda else "")
     )
     print(f"device-to-device copy: {bw / 1e9:.0f} GB/s")
     print(
