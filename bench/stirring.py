@@ -7,8 +7,7 @@ large dt, frictionless pour) and stiffened to the target E (the runner's stiffen
 loaded from --cache. The stirrer is started, --skip steps are run, and --steps stirring
 steps are timed with device events. On CUDA both are rounded up to whole graphs of
 engine.check_every = 1000 steps, at least one each: the skip captures the graph, so that the
-timed steps are replays only (a capture inside the timed steps adds about 1 s, with the GPU
-idle, at 350,000 beads).
+timed steps are replays only (a capture holds the GPU idle while the host records it).
 
     python bench/stirring.py --device cuda:0 --beads 50000,350000,1000000 --naive .devwarp/naive_step.py
     python bench/stirring.py --device cpu --beads 2000,10000 --steps 2000 --skip 200
