@@ -14,7 +14,8 @@
 #             the CPU's in bench/RESULTS.md (issue 5's "same mean drag")
 #   suite     the engine tests on cuda:0
 #   study     a study sweep (default scenarios/study/study_rain.sweep.yaml) on cuda:0 for STUDY_WALL s, resumed
-#             by the next call on the warm machine; complete points analysed and reduced into $OUT
+#             by the next call on the warm machine; complete points analysed and reduced into $OUT, every
+#             point's log with the calls' record in $OUT/study_logs.tgz
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -94,7 +95,9 @@ for part in "$@"; do
           for w in first-half-turn stationary; do python3 -m warpdem analyze "$h5" --window $w --device cuda:0 > /dev/null 2>&1; done
           python3 -m warpdem reduce "$h5" "$OUT/$name.h5" && cp "/tmp/study/$name.log" "$OUT/" 2>/dev/null
         fi
-      done ;;
+      done
+      # every point's log, the calls' record and the table, in one file (at most 8 come back)
+      (cd /tmp/study && tar -czf "$OUT/study_logs.tgz" $(ls *.log calls.jsonl table.md 2>/dev/null)) ;;
     *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile study)" ;;
   esac
 done

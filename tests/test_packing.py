@@ -67,8 +67,10 @@ def test_wall_sums_match_the_contact_list(settled, device):
     wf, wt = sim.wall_forces(), sim.wall_torques()
     np.testing.assert_allclose(wf, f_ref, rtol=0, atol=1e-6 * weight)
     np.testing.assert_allclose(wt, t_ref, rtol=0, atol=1e-6 * weight * 1e-2)
-    np.testing.assert_array_equal(sim.wall_forces(), wf)
-    np.testing.assert_array_equal(sim.wall_torques(), wt)
+    # A second call sums the same forces again, not on top of the first; on CUDA the atomic
+    # adds come in another order, so the repeat agrees to float64 rounding of the sum (~1e-14).
+    np.testing.assert_allclose(sim.wall_forces(), wf, rtol=1e-12, atol=1e-12 * weight)
+    np.testing.assert_allclose(sim.wall_torques(), wt, rtol=1e-12, atol=1e-14 * weight)
 
 
 @pytest.mark.parametrize("max_neighbors", [32, 65], ids=["lower_side_on_cpu", "two_pass"])

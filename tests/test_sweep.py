@@ -10,6 +10,7 @@ resumed one), then the same command again (nothing to run)."""
 import glob
 import json
 import os
+import re
 import subprocess
 import time
 
@@ -18,6 +19,7 @@ import yaml
 
 pytest.importorskip("distributed", reason="warpdem sweep needs Dask distributed (pip install -e '.[sweep]')")
 
+from warpdem.stirring.protocol import STAGES  # noqa: E402
 from warpdem.sweep.run import output_status, run_sweep, worker_devices  # noqa: E402
 from warpdem.sweep.spec import SweepError, auto_name, expand, load_sweep, resolved_point  # noqa: E402
 from warpdem.sweep.table import collect  # noqa: E402
@@ -34,6 +36,7 @@ FAST = {
     "output.timeseries_every": 50,
     "output.progress_every_seconds": 2,
 }
+TURNS = FAST["stirrer.turns"]
 GRID = {"beads.E": [5.0e6, 1.0e7], "seed": [1, 2]}
 NAMES = [
     "t__beads.E=5e+06__seed=1",
@@ -97,6 +100,13 @@ def test_paused_point_resumes_from_its_checkpoint(swept):
     assert swept["rc"]["pause"] == 3, "\n".join(swept["lines"]["pause"])
     assert swept["paused"][NAMES[0]] == "paused", "\n".join(swept["lines"]["pause"])
     assert all(swept["paused"][n] is None for n in NAMES[1:])
+    # the pause line says where the point stands: its stage, simulated time and turns of the total
+    pause = [line for line in swept["lines"]["pause"] if f"{NAMES[0]} paused after" in line]
+    assert len(pause) == 1, "\n".join(swept["lines"]["pause"])
+    m = re.search(r"in stage (\w+) at t = ([0-9.e+-]+) s, ([0-9.]+) of ([0-9.]+) turns \(checkpoint written", pause[0])
+    assert m, pause[0]
+    stage, t_sim, turns, total = m.group(1), float(m.group(2)), float(m.group(3)), float(m.group(4))
+    assert stage in STAGES and t_sim > 0 and 0 <= turns < total == TURNS, pause[0]
     with open(os.path.join(swept["out"], NAMES[0] + ".log")) as fh:
         log = fh.read()
     starts = [line for line in log.splitlines() if line.startswith("sweep: ") and " start " in line]

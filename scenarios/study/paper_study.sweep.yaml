@@ -7,8 +7,8 @@
 #   Fig. 3: E = 5, 15, 50, 150, 500 MPa and 1.5 GPa at h/L = 3.7 (the points, 6)
 #   warpdem sweep scenarios/study/paper_study.sweep.yaml -o runs/paper --max-wall 540
 # (run it again on the warm machine until every point is complete; DIR/calls.jsonl records each
-# call's points, particle-steps and aggregate rate: docs/sweep.md). GPU cost at 1.4e9
-# particle-steps/s (H100), growing as sqrt(E) (dt ~ E^-1/2): ~20 min a 150 MPa point, ~1 h a
+# call's points, particle-steps and aggregate rate: docs/sweep.md). GPU cost at 1.26e9
+# particle-steps/s (H100), growing as sqrt(E) (dt ~ E^-1/2): ~21 min a 150 MPa point, ~1 h a
 # 1.5 GPa one, ~4 min a 5 MPa one; about 7 GPU hours in all, a little over an hour on eight GPUs
 # (the five 1.5 GPa points set the length).
 base:

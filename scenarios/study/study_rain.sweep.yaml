@@ -11,8 +11,11 @@
 #   rain_E1.5GPa_h{1,3.9}L        1.5 GPa (E* = 4.1e7, Figs. 2b, 4-7), 2 turns, last turn
 #   lattice_E150MPa_h{1,3.9}L     control: the lattice pour instead of the rain, 3 turns
 #   rain_wallmu_E150MPa_h{1,3.9}L control: side-wall friction on during the fill, 3 turns
-# GPU cost at 1.4e9 particle-steps/s (H100): ~20 min a 150 MPa 6-turn point (the rain ~3 min of
-# it), ~18 min a 1.5 GPa 2-turn point, ~10 min a 3-turn control: about 2.6 hours in all.
+# GPU cost at 1.26e9 particle-steps/s (H100, 302,043 beads): ~21 min a 150 MPa 6-turn point
+# (4.64e6 rotation steps at dt = 2.59e-6 s, 18 min, the rain and settling ~3 min), ~25 min a
+# 1.5 GPa 2-turn point (4.89e6 rotation steps at dt = 8.18e-7 s, the rain ~5 min), ~11 min a
+# 3-turn control: about 3 hours in all. One point fits in one 30-minute GPU session only when
+# the sweep starts on the session's first minutes (bench/gpu_session.sh study, calls of ~540 s).
 base:
   seed: 1
   beads: {d: 1.5e-3, density: 2500.0, E: 1.5e+8, nu: 0.45, e: 0.6, mu: 0.5}

@@ -27,10 +27,12 @@ CALLS = "calls.jsonl"
 
 def attempt(path: str, since: float = 0.0) -> dict:
     """What the last run of output `path` did: particle_steps (its attempt_particle_steps), turns
-    (the last `turns` of its time series [turn]) and device (its `device` attribute); zeros and
-    "" where the file or the values are missing, or the file is older than `since` (epoch s: a
-    run that stopped before writing leaves the counts of the attempt before it)."""
-    got = {"particle_steps": 0, "turns": 0.0, "device": ""}
+    (the last `turns` of its time series [turn]), turns_total (its scenario's stirrer.turns),
+    time (the last `time` of its time series [s]), stage (the stage it was in) and device (its
+    `device` attribute); zeros and "" where the file
+    or the values are missing, or the file is older than `since` (epoch s: a run that stopped
+    before writing leaves the counts of the attempt before it)."""
+    got = {"particle_steps": 0, "turns": 0.0, "turns_total": 0.0, "time": 0.0, "stage": "", "device": ""}
     if not os.path.exists(path) or os.path.getmtime(path) < since:
         return got
     try:
@@ -38,11 +40,14 @@ def attempt(path: str, since: float = 0.0) -> dict:
 
         with h5py.File(path, "r", locking=False) as h:
             got["particle_steps"] = int(h.attrs.get("attempt_particle_steps", 0))
-            dev = h.attrs.get("device", "")
-            got["device"] = dev.decode() if isinstance(dev, bytes) else str(dev)
-            turns = h.get("timeseries/turns")
-            if turns is not None and turns.shape[0]:
-                got["turns"] = float(turns[-1])
+            for key in ("device", "stage"):
+                val = h.attrs.get(key, "")
+                got[key] = val.decode() if isinstance(val, bytes) else str(val)
+            for key in ("turns", "time"):
+                col = h.get(f"timeseries/{key}")
+                if col is not None and col.shape[0]:
+                    got[key] = float(col[-1])
+            got["turns_total"] = float(json.loads(h.attrs.get("scenario", "{}")).get("stirrer", {}).get("turns", 0.0))
     except Exception:  # noqa: BLE001  (a file a killed run left half-written: nothing to count)
         pass
     return got

@@ -145,6 +145,9 @@ def run_point(
         "error": log_tail(log) if state == "failed" else "",
         "particle_steps": done["particle_steps"],
         "turns": done["turns"],
+        "turns_total": done["turns_total"],
+        "time": done["time"],
+        "stage": done["stage"],
         "gpu": done["device"],
         "visible_devices": os.environ.get("CUDA_VISIBLE_DEVICES", ""),
     }
@@ -473,6 +476,16 @@ def _shutdown(client, cluster, cancel: list):
                 break
 
 
+def _progress(r: dict) -> str:
+    """Where a stopped point stands: its stage, its simulated time [s] and the stirrer's turns so
+    far against the scenario's (empty when its output holds no time series yet)."""
+    if not r.get("stage"):
+        return ""
+    total = r.get("turns_total")
+    of = f" of {total:g}" if total else ""
+    return f", in stage {r['stage']} at t = {r.get('time', 0.0):.4g} s, {r.get('turns', 0.0):.3f}{of} turns"
+
+
 def _report(r: dict, log):
     state, name = r["state"], r["name"]
     if state == "complete":
@@ -480,7 +493,7 @@ def _report(r: dict, log):
     elif state == "deferred":
         log(f"sweep: {name} not started ({max(r.get('left', 0.0), 0.0):.0f} s of --max-wall left; the same command runs it)")
     elif state in ("paused", "interrupted"):
-        log(f"sweep: {name} {state} after {r['wall']:.0f} s (checkpoint written; the same command resumes it)")
+        log(f"sweep: {name} {state} after {r['wall']:.0f} s{_progress(r)} (checkpoint written; the same command resumes it)")
     else:
         log(f"sweep: {name} FAILED (exit status {r.get('rc')}, status {r.get('status')}):")
         for line in (r.get("error") or "").splitlines():
