@@ -20,7 +20,8 @@ get() {  # get DIR PACKAGE...: this venv's version, else the newest built for 3.
 }
 # the run: scenario validation, progress bars, mesh files
 get .devwarp/wheels/run pydantic pydantic_core annotated_types typing_inspection typing_extensions tqdm trimesh
-# the sweep (Dask) and its tables
+# the sweep (Dask) and its tables; pytz for a pandas 2 (what a venv with pandas 3 but no 3.12
+# wheel of it falls back to)
 get .devwarp/wheels/sweep dask distributed cloudpickle fsspec partd toolz locket msgpack psutil sortedcontainers \
-  tblib tornado zict click pandas python-dateutil tzdata
+  tblib tornado zict click pandas python-dateutil tzdata pytz
 du -sh .devwarp/wheels/run .devwarp/wheels/sweep
