@@ -14,11 +14,14 @@ import re
 import subprocess
 import time
 
+import h5py
+import numpy as np
 import pytest
 import yaml
 
 pytest.importorskip("distributed", reason="warpdem sweep needs Dask distributed (pip install -e '.[sweep]')")
 
+from warpdem.analysis.runfile import ROTATE_ROW_STAGE  # noqa: E402
 from warpdem.stirring.protocol import STAGES  # noqa: E402
 from warpdem.sweep.run import output_status, run_sweep, worker_devices  # noqa: E402
 from warpdem.sweep.spec import SweepError, auto_name, expand, load_sweep, resolved_point  # noqa: E402
@@ -311,7 +314,20 @@ def test_study_sweeps_make_the_former_study_scenarios():
     lines = []
     out = os.path.join(ROOT, "results")
     assert run_sweep(os.path.join(STUDY, "study_loose3.sweep.yaml"), out, dry_run=True, log=lines.append) == 0
-    assert len(lines) == 4 and lines[0].split()[0] == "study_loose3_E50MPa_h1L" and "dry run" in lines[-1]
+    assert len(lines) == 7 and lines[0].split()[0] == "study_loose3_E50MPa_h1L" and "dry run" in lines[-1]
+    # each point's cost: its beads and rotation steps, against what the stored run of
+    # study_loose3_E50MPa_h3.9L did (bead_count; the steps from its last row before the
+    # rotation to its last row)
+    cost = lines[lines.index(next(li for li in lines if li.split()[0] == "study_loose3_E50MPa_h3.9L")) + 1]
+    m = re.search(r"([0-9,]+) beads, dt = ([0-9.e+-]+) s; the rotation ([0-9,]+) steps, ([0-9.e+]+) particle-steps", cost)
+    assert m, cost
+    beads, steps = int(m.group(1).replace(",", "")), int(m.group(3).replace(",", ""))
+    with h5py.File(os.path.join(out, "study_loose3_E50MPa_h3.9L.h5"), "r") as h:
+        stage, step = h["timeseries/stage"][:], h["timeseries/step"][:]
+        rotating = stage == ROTATE_ROW_STAGE
+        ran = int(step[rotating][-1] - step[np.argmax(rotating) - 1])
+        assert beads == int(h.attrs["bead_count"]) and steps == ran, (cost, ran)
+    assert float(m.group(4)) == pytest.approx(beads * steps, rel=1e-3)
     for name in FORMER:
         text = _scenario_text(os.path.join(STUDY, name + ".yaml"))
         assert text is not None, f"{name}.yaml: neither in the tree nor in git"

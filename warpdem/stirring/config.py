@@ -271,6 +271,9 @@ class Derived(BaseModel):
     settle_ke_per_bead: float = Field(description="settling threshold [J]")
     omega: float = Field(description="stirrer angular velocity [rad/s]")
     stationary_turns: float = Field(description="[turn]")
+    rotation_steps: int = Field(
+        description="steps of the rotation stage: stirrer.turns / stirrer.rate / dt, rounded to whole time-series rows"
+    )
     E_star: float = Field(description="E / (rho_g g d)")
     beta: float = Field(description="damping ratio of the restitution coefficient")
     drag_scale_grain: float = Field(description="rho_g g L^2 D [N]")
@@ -549,6 +552,7 @@ class Scenario:
             settle_ke_per_bead=c.settle.ke_per_bead or 1e-6 * m * g * d,
             omega=2 * math.pi * st.rate,
             stationary_turns=stationary,
+            rotation_steps=int(round(st.turns / st.rate / dt / every)) * every,
             E_star=b.E / (b.density * g * d),
             beta=beta_from_restitution(b.e),
             drag_scale_grain=b.density * g * L**2 * D,

@@ -205,7 +205,7 @@ class Rotate(Stage):
             sim.set_mesh_motion(0, omega=der.omega)
             meta["t_rot0"] = sim.time
             meta["next_snapshot_turn"] = 0.0
-        total_steps = int(round(turns / r.cfg.stirrer.rate / der.dt / r.every)) * r.every
+        total_steps = der.rotation_steps
         step_in_stage = int(round((sim.time - meta["t_rot0"]) / der.dt))
         snap = r.cfg.output.snapshot_every_turns
         n = sim.model.particle_count

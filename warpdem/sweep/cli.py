@@ -33,7 +33,11 @@ def add_sweep_arguments(p):
         help="the sweep stops after this much wall-clock time: running points pause with a checkpoint, later points get "
         "the time left (exit 3); the same command continues",
     )
-    p.add_argument("--dry-run", action="store_true", help="validate and list the points and their state; run nothing")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="validate and list the points, their state and their rotation's particle-steps; run nothing",
+    )
     p.add_argument("--progress-every", type=float, default=30.0, metavar="SECONDS", help="progress line interval (default 30)")
     return p
 

@@ -318,10 +318,21 @@ def run_sweep(
             log("  " + p)
         return EXIT_INVALID
     if dry_run:
+        total = 0
         for p in sweep.points:
             st = output_status(os.path.join(out_dir, p.name + ".h5")) or "not run"
             log(f"  {p.name}  [{st}]  " + ", ".join(f"{k}={v!r}" for k, v in p.overrides.items()))
-        log(f"sweep: {len(sweep.points)} valid points (dry run: nothing written or run)")
+            der = p.scenario().derived
+            cost = der.bead_count * der.rotation_steps
+            total += cost
+            log(
+                f"      {der.bead_count:,} beads, dt = {der.dt:.3g} s; the rotation {der.rotation_steps:,} steps, "
+                f"{cost:.3g} particle-steps"
+            )
+        log(
+            f"sweep: {len(sweep.points)} valid points; their rotations {total:.3g} particle-steps in all, the fill "
+            "and settling on top (dry run: nothing written or run)"
+        )
         return EXIT_OK
     rows = prepare(sweep, out_dir)
     for r in rows:

@@ -62,6 +62,12 @@ class Point:
     problems: list = field(default_factory=list)
     # files the scenario names (its stirrer.stl): path as written in it -> the file it means
     files: dict = field(default_factory=dict)
+    # the folder its relative file names are read from (the base scenario's)
+    base_dir: str = "."
+
+    def scenario(self) -> Scenario:
+        """The point's scenario, validated (ConfigError lists the problems)."""
+        return _build_scenario(self.data, self.base_dir)
 
     def yaml_text(self) -> str:
         return yaml.safe_dump(self.data, sort_keys=False, default_flow_style=None)
@@ -395,7 +401,7 @@ def expand(spec: dict, sweep_path: str | None = None, validate: bool = True) -> 
             if p:
                 point_problems.append(p)
         data["name"] = name
-        points.append(Point(name, overrides, data, point_problems, _files(data, base_dir)))
+        points.append(Point(name, overrides, data, point_problems, _files(data, base_dir), base_dir))
     for old in renames:
         problems.append(f"names: {old!r} is not the name of any point (names: {', '.join(p.name for p in points)})")
     seen: dict[str, int] = {}
