@@ -68,7 +68,7 @@ for part in "$@"; do
     suite)
       WARPDEM_TEST_DEVICE=cuda:0 timeout ${SUITE_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider \
         tests/test_contact_law.py tests/test_precision.py tests/test_incline.py tests/test_packing.py tests/test_impacts.py \
-        tests/test_stiffen.py tests/test_mesh_contacts.py 2>&1 | tee "$OUT/pytest_cuda_suite.log" | tail -8 ;;
+        tests/test_stiffen.py tests/test_mesh_contacts.py tests/test_step_paths.py 2>&1 | tee "$OUT/pytest_cuda_suite.log" | tail -8 ;;
     profile)
       NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
       timeout ${PROFILE_SECONDS:-150} "$NCU" --clock-control none --target-processes all \
