@@ -29,9 +29,9 @@ def attempt(path: str, since: float = 0.0) -> dict:
     """What the last run of output `path` did: particle_steps (its attempt_particle_steps), turns
     (the last `turns` of its time series [turn]), turns_total (its scenario's stirrer.turns),
     time (the last `time` of its time series [s]), stage (the stage it was in) and device (its
-    `device` attribute); zeros and "" where the file
-    or the values are missing, or the file is older than `since` (epoch s: a run that stopped
-    before writing leaves the counts of the attempt before it)."""
+    `device` attribute); zeros and "" where the file or the values are missing, or the file is
+    older than `since` (epoch s: a run that stopped before writing leaves the counts of the
+    attempt before it)."""
     got = {"particle_steps": 0, "turns": 0.0, "turns_total": 0.0, "time": 0.0, "stage": "", "device": ""}
     if not os.path.exists(path) or os.path.getmtime(path) < since:
         return got

@@ -489,7 +489,7 @@ def _shutdown(client, cluster, cancel: list):
 
 def _progress(r: dict) -> str:
     """Where a stopped point stands: its stage, its simulated time [s] and the stirrer's turns so
-    far against the scenario's (empty when its output holds no time series yet)."""
+    far against the scenario's (empty when its output names no stage yet)."""
     if not r.get("stage"):
         return ""
     total = r.get("turns_total")
