@@ -4,8 +4,10 @@ batches, no overlap within a batch), parked beads that neither move nor touch an
 rained column (inserted count and mass flow against the setting, no overlap at any
 activation, its packing fraction), and the stirring run end to end with a resume mid-rain."""
 
+import logging
 import math
 import os
+import re
 import time
 import types
 
@@ -260,7 +262,7 @@ def test_stirring_with_the_rain_fill_end_to_end(rain_run):
     print(f"tiny rain run: {rain_run['seconds']:.1f} s, packing fraction (global) {s['packing_fraction_global']:.4f}")
 
 
-def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path):
+def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path, caplog):
     # paused inside pour_above with beads still parked: the checkpoint carries the schedule,
     # the resumed run continues it and ends bitwise where the uninterrupted run did
     s = rain_run["summary"]
@@ -269,9 +271,18 @@ def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path):
     out = str(tmp_path / "paused.h5")
     r = pausing_runner(scn, out, pause, device="cpu")
     assert r.run()["paused"]
-    assert r.meta["stage"] == "pour_above" and r.sim.parked_count() > 0
-    resumed = Runner(scn, out, device="cpu").run(resume=True)
+    parked = r.sim.parked_count()
+    assert r.meta["stage"] == "pour_above" and parked > 0
+    with caplog.at_level(logging.INFO, logger="warpdem"):
+        resumed = Runner(scn, out, device="cpu").run(resume=True)
     assert resumed["rain_above_inserted"] == s["rain_above_inserted"]
+    # the rain reports its progress: its first line after the resume counts the beads rained
+    # in so far (at least those in at the pause) of the stage's total
+    lines = [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("[3 pour_above (rain)]")]
+    assert lines, [rec.getMessage() for rec in caplog.records]
+    m = re.search(r"([0-9,]+) of ([0-9,]+) beads rained in", lines[0])
+    rained, count = int(m.group(1).replace(",", "")), int(m.group(2).replace(",", ""))
+    assert count == s["rain_above_beads"] and s["rain_above_beads"] - parked <= rained <= count, lines[0]
     with h5py.File(rain_run["out"]) as a, h5py.File(out) as b:
         for k in TIMESERIES:
             np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)

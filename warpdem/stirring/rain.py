@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 
@@ -267,7 +268,25 @@ def pour_above(r, stage) -> None:
         steps = r.summary["rain_above_last_step"] - r.sim.step_count + int(math.ceil(fall / r.stage_dt()))
         r.summary["pour_above_steps"] = max(1, int(math.ceil(steps / r.every))) * r.every
         r.enter()
-    done = r.sim.step_count - r.meta["stage_step0"]
-    r.advance(r.summary["pour_above_steps"] - done, stage.row)
-    r.summary["rain_above_inserted"] = r.sim.model.particle_count - r.summary["rain_above_first_id"] - r.sim.parked_count()
+    total, count, first = r.summary["pour_above_steps"], r.summary["rain_above_beads"], r.summary["rain_above_first_id"]
+    n = r.sim.model.particle_count
+    t_wall, s_wall = time.perf_counter(), r.sim.step_count
+    try:
+        # in time-series chunks, as one advance() would run them, with a progress line: the
+        # stage lasts the whole rain (count / rain_rate of simulated time)
+        while (done := r.sim.step_count - r.meta["stage_step0"]) < total:
+            r.advance(min(r.every, total - done), stage.row)
+            done = r.sim.step_count - r.meta["stage_step0"]
+            rained = n - first - r.sim.parked_count()
+            rate = n * (r.sim.step_count - s_wall) / max(time.perf_counter() - t_wall, 1e-9)
+            eta = (total - done) * n / max(rate, 1e-9)
+            r.progress.update(
+                "3 pour_above (rain)",
+                f"t = {r.sim.time:.4f} s, {rained:,} of {count:,} beads rained in, {rate:.3e} particle-steps/s, ETA {eta:.0f} s",
+                done=done,
+                total=total,
+            )
+    finally:
+        r.progress.close()
+    r.summary["rain_above_inserted"] = n - first - r.sim.parked_count()
     r.sim.end_insertion()
