@@ -203,11 +203,10 @@ def copy_bandwidth(device, nbytes=1 << 30, reps=10):
 
 
 def whole_graphs(sim, steps):
-    """`steps` rounded up to whole captured graphs, at least one (CUDA with graphs), else as given:
-    Simulation.run launches a remainder shorter than a graph eagerly, and captures the graph at
-    its first whole one."""
+    """`steps` rounded up to whole captured graphs, at least one (`Simulation.captures_graphs`),
+    else as given."""
     block = sim.config.check_every
-    if not (sim.device.is_cuda and sim.config.use_graph):
+    if not sim.captures_graphs:
         return steps
     return max(1, -(-steps // block)) * block
 

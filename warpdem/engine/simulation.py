@@ -193,15 +193,20 @@ class Simulation(HostViews, RuntimeParameters):
         _launch(self._apply_mesh)  # in a step integrate_end adds them
         self.control.dt.fill_(self.control.dt_host)
 
+    @property
+    def captures_graphs(self) -> bool:
+        """Whether `run` replays blocks of check_every steps as one captured CUDA graph (CUDA with
+        config.use_graph): a shorter remainder runs eagerly, and the first whole block captures."""
+        return self.device.is_cuda and self.config.use_graph
+
     def run(self, steps: int):
         """Advance `steps` time steps, checking the device error flags every `check_every`."""
         steps = int(steps)
         block = self.config.check_every
-        graph_ok = self.device.is_cuda and self.config.use_graph
         done = 0
         while done < steps:
             k = min(block, steps - done)
-            if graph_ok and k == block:
+            if self.captures_graphs and k == block:
                 if self._graph is None:
                     self.search.warm_sort()
                     with wp.ScopedCapture(device=self.device) as cap:
