@@ -2,12 +2,13 @@
 #   .devwarp/balanced  = balanced-law-77ea1c5.patch on 77ea1c5 (the law pass shared by the block;
 #                        WD_BALANCE_BLOCK beads a block: 64, 128, 32)
 #   .devwarp/meshlanes = mesh-lanes-d8783cd.patch on d8783cd (mesh candidates tested by 8 lanes)
-# First their CUDA parity (tests/test_cuda.py; the balanced one also against the two-pass walk
-# bitwise, tests/test_balanced_walk.py), then the whole step and the kernel split at 350k and
-# 50k beads. Carry .devwarp/balanced, .devwarp/meshlanes, .devwarp/cpu_reference.npz,
+# Their CUDA parity (tests/test_cuda.py; the balanced one also against the two-pass walk
+# bitwise, tests/test_balanced_walk.py) and the whole step with the kernel split at 350k, then
+# 50k beads, in the order of what decides most. Carry .devwarp/balanced, .devwarp/meshlanes, .devwarp/cpu_reference.npz,
 # .devwarp/naive_step.py, .devwarp/warp-env, .devwarp/wheels/run, .devwarp/scripts.
 #   source .devwarp/warp-env [part-ab] && DEADLINE=560 bash .devwarp/scripts/g5.sh
-# (DEV=cpu BEADS=2000 OUT=/tmp/g5 runs its plumbing here, on the CPU)
+# (DEV=cpu BIG=10000 SMALL=10000 OUT=/tmp/g5, in a venv without warpdem installed, runs its
+# plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
 L=/tmp/logs5; mkdir -p $L
@@ -25,7 +26,7 @@ parity() {  # parity TAG TREE TESTS...
   echo "$tag parity: $(tail -1 $L/pytest_$tag.log)"; pack
 }
 parity balanced .devwarp/balanced tests/test_cuda.py tests/test_balanced_walk.py
-parity meshlanes .devwarp/meshlanes tests/test_cuda.py
+# in the order of what decides most, so that a shorter DEADLINE still brings the 350k rows
 bench() {  # bench TAG TREE BEADS [ENV=VALUE...]
   tag=$1; tree=$2; beads=$3; shift 3
   [ $(left) -lt 40 ] && { echo "skip $tag $beads: time"; return; }
@@ -34,12 +35,15 @@ bench() {  # bench TAG TREE BEADS [ENV=VALUE...]
     --json $L/${tag}_$beads.json > $L/${tag}_$beads.log 2>&1)
   echo "$tag $beads: $(grep 'particle-steps/s, ' $L/${tag}_$beads.log | tail -1)"; pack
 }
-for beads in ${BEADS:-350000 50000}; do
-  bench head . $beads WD_BALANCED=0
-  bench balanced64 .devwarp/balanced $beads WD_BALANCE_BLOCK=64
-  bench balanced128 .devwarp/balanced $beads WD_BALANCE_BLOCK=128
-  bench meshlanes .devwarp/meshlanes $beads WD_BALANCED=0
-  bench balanced32 .devwarp/balanced $beads WD_BALANCE_BLOCK=32
+bench head . ${BIG:-350000}
+bench balanced64 .devwarp/balanced ${BIG:-350000} WD_BALANCE_BLOCK=64
+bench meshlanes .devwarp/meshlanes ${BIG:-350000}
+bench balanced128 .devwarp/balanced ${BIG:-350000} WD_BALANCE_BLOCK=128
+parity meshlanes .devwarp/meshlanes tests/test_cuda.py
+bench balanced32 .devwarp/balanced ${BIG:-350000} WD_BALANCE_BLOCK=32
+for tag in head balanced64 meshlanes; do
+  case $tag in head) tree=. ;; meshlanes) tree=.devwarp/meshlanes ;; *) tree=.devwarp/balanced ;; esac
+  bench $tag $tree ${SMALL:-50000} WD_BALANCE_BLOCK=64
 done
 echo "left $(left) s" | tee -a $L/gpu.txt
 pack
