@@ -16,6 +16,8 @@ import yaml
 
 from warpdem.analysis import notebook_data, profiles, runfile, tables
 from warpdem.analysis.fields import analyze, local_minimum_above
+from warpdem.cli import main
+from warpdem.engine import STANDARD_GRAVITY
 from warpdem.engine.mesh import capped_cylinder
 from warpdem.errors import ConfigError
 from warpdem.io.output import TIMESERIES, Output, info, open_output
@@ -306,6 +308,32 @@ def test_drag_vs_turns(run_file):
     centres, means = binned(c["turns"], c["drag"], 0.5)
     np.testing.assert_allclose(centres, [0.25, 0.75, 1.25])
     assert means[0] > means[1]  # the synthetic first half turn is higher
+
+
+def test_half_turns_and_the_info_lines(run_file, capsys):
+    # per half turn ((0, 0.5], (0.5, 1], (1, 1.5]): the drag's bin means, the first of them the
+    # runner's first-half-turn drag; the side wall's load (here the made-up ramp of the
+    # synthetic file) over the weight of all beads, W = N m g; `warpdem info` prints both
+    path = run_file["path"]
+    r = run_file["scn"]
+    ht = tables.half_turns(path)
+    with h5py.File(path) as h:
+        ts = h["timeseries"]
+        rot = ts["stage"][:] == 4
+        t, f, load = ts["turns"][:][rot], ts["drag_force"][:][rot], ts["wall_load"][:][rot]
+        first = h.attrs["drag_first_half_turn"]
+    np.testing.assert_allclose(ht["turns"], [0.5, 1.0, 1.5])
+    bins = [(t > lo) & (t <= lo + 0.5) for lo in (0.0, 0.5, 1.0)]
+    np.testing.assert_allclose(ht["drag"], [f[b].mean() for b in bins], rtol=1e-12)
+    assert ht["drag"][0] == pytest.approx(first, rel=1e-12)
+    np.testing.assert_allclose(ht["drag_dimensionless"], ht["drag"] / r["derived"]["drag_scale_grain"], rtol=1e-12)
+    weight = 200 * r["derived"]["bead_mass"] * STANDARD_GRAVITY
+    np.testing.assert_allclose(ht["side_wall_load_fraction"], [load[b].mean() / weight for b in bins], rtol=1e-12)
+    assert main(["info", path]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-3] == "  per half turn, to turn 0.5 1 1.5"
+    assert out[-2].split()[-3:] == [f"{v:.2f}" for v in ht["drag_dimensionless"]]
+    assert out[-1].split()[-3:] == [f"{v:+.3f}" for v in ht["side_wall_load_fraction"]]
 
 
 def test_series_selection():

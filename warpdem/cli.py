@@ -133,6 +133,13 @@ def _info(args) -> int:
     from warpdem.io.output import info  # noqa: PLC0415  (loads h5py: only when a command runs)
 
     print(info(args.file))
+    from warpdem.analysis.tables import half_turns  # noqa: PLC0415  (loads pandas: only for this command)
+
+    ht = half_turns(args.file)
+    if len(ht["turns"]):
+        print("  per half turn, to turn " + " ".join(f"{t:g}" for t in ht["turns"]))
+        print("    drag / (rho_g g L^2 D)  " + " ".join(f"{v:.2f}" for v in ht["drag_dimensionless"]))
+        print("    side wall load / weight " + " ".join(f"{v:+.3f}" for v in ht["side_wall_load_fraction"]))
     return 0
 
 

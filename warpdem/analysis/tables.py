@@ -3,6 +3,7 @@ row a study table holds per run), the series of runs a figure draws, and the bub
 stirrer (Fig. 6b).
 
     run_summary("results/NAME.h5")                       # one run's row (a dict, RUN_COLUMNS)
+    half_turns("results/NAME.h5")                        # its drag and side-wall load per half turn
     table = drag_table(glob.glob("results/*.h5"))       # one row per file (run_summary)
     depth_series(table), stiffness_series(table)         # the runs of Figs. 2/4 and of Fig. 3
     depth_series(table, by_pour=True)                    # the same, one series per (E, pour)
@@ -182,6 +183,33 @@ def drag_vs_turns(path: str) -> dict:
             "drag": drag,
             "drag_dimensionless": drag / scale,
             "scale": scale,
+        }
+
+
+def half_turns(path: str) -> dict:
+    """The rotation of one run in half turns (the drag's period: the cylinder is symmetric), as
+    docs/reproduction.md tabulates the stand-ins: `turns` [turn], the bins' ends 0.5, 1, ...;
+    `drag` [N] and `drag_dimensionless` = F / (rho_g g L^2 D), the means over each right-closed
+    bin ((k-1)/2, k/2] of turns; `side_wall_load_fraction`, the side wall's vertical load
+    (time series `wall_load`) over the weight of all beads in the same bins (NaN without that
+    column). Bins holding under half the median number of rows are left out (`binned`)."""
+    with open_run(path) as h:
+        scn = scenario(h)
+        der = scn["derived"]
+        t, _, drag = rotation(h)
+        centres, means = binned(t, drag, 0.5)
+        ts = h["timeseries"]
+        weight = attr(h, "bead_count", der["bead_count"]) * der["bead_mass"] * STANDARD_GRAVITY
+        if "wall_load" in ts and len(t):
+            load = ts["wall_load"][:][ts["stage"][:] == ROTATE_ROW_STAGE]
+            side = binned(t, load, 0.5)[1] / weight
+        else:
+            side = np.full(len(means), NAN)
+        return {
+            "turns": centres + 0.25,
+            "drag": means,
+            "drag_dimensionless": means / der["drag_scale_grain"],
+            "side_wall_load_fraction": side,
         }
 
 
