@@ -137,7 +137,7 @@ def _info(args) -> int:
 
     ht = half_turns(args.file)
     if len(ht["turns"]):
-        print("  per half turn, to turn " + " ".join(f"{t:g}" for t in ht["turns"]))
+        print("  per half turn, to turn " + " ".join(f"{t:.3g}" for t in ht["turns"]))
         print("    drag / (rho_g g L^2 D)  " + " ".join(f"{v:.2f}" for v in ht["drag_dimensionless"]))
         print("    side wall load / weight " + " ".join(f"{v:+.3f}" for v in ht["side_wall_load_fraction"]))
     return 0

@@ -188,7 +188,8 @@ def drag_vs_turns(path: str) -> dict:
 
 def half_turns(path: str) -> dict:
     """The rotation of one run in half turns (the drag's period: the cylinder is symmetric), as
-    docs/reproduction.md tabulates the stand-ins: `turns` [turn], the bins' ends 0.5, 1, ...;
+    docs/reproduction.md tabulates the stand-ins: `turns` [turn], the bins' ends 0.5, 1, ...
+    (the last one's at the last row, for a run that stopped within a half turn);
     `drag` [N] and `drag_dimensionless` = F / (rho_g g L^2 D), the means over each right-closed
     bin ((k-1)/2, k/2] of turns; `side_wall_load_fraction`, the side wall's vertical load
     (time series `wall_load`) over the weight of all beads in the same bins (NaN without that
@@ -205,8 +206,11 @@ def half_turns(path: str) -> dict:
             side = binned(t, load, 0.5)[1] / weight
         else:
             side = np.full(len(means), NAN)
+        ends = centres + 0.25
+        if len(ends):
+            ends[-1] = min(ends[-1], float(t.max()))
         return {
-            "turns": centres + 0.25,
+            "turns": ends,
             "drag": means,
             "drag_dimensionless": means / der["drag_scale_grain"],
             "side_wall_load_fraction": side,
