@@ -135,7 +135,11 @@ def _info(args) -> int:
     print(info(args.file))
     from warpdem.analysis.tables import half_turns  # noqa: PLC0415  (loads pandas: only for this command)
 
-    ht = half_turns(args.file)
+    try:
+        ht = half_turns(args.file)
+    except KeyError as exc:  # a file of another layout: the summary above stands alone
+        print(f"  per half turn: not available ({exc!r} missing)")
+        return 0
     if len(ht["turns"]):
         print("  per half turn, to turn " + " ".join(f"{t:.3g}" for t in ht["turns"]))
         print("    drag / (rho_g g L^2 D)  " + " ".join(f"{v:.2f}" for v in ht["drag_dimensionless"]))
