@@ -199,13 +199,9 @@ def half_turns(path: str) -> dict:
         der = scn["derived"]
         t, _, drag = rotation(h)
         centres, means = binned(t, drag, 0.5)
-        ts = h["timeseries"]
         weight = attr(h, "bead_count", der["bead_count"]) * der["bead_mass"] * STANDARD_GRAVITY
-        if "wall_load" in ts and len(t):
-            load = ts["wall_load"][:][ts["stage"][:] == ROTATE_ROW_STAGE]
-            side = binned(t, load, 0.5)[1] / weight
-        else:
-            side = np.full(len(means), NAN)
+        load = _wall_load(h)
+        side = binned(t, load, 0.5)[1] / weight if load is not None and len(t) else np.full(len(means), NAN)
         ends = centres + 0.25
         if len(ends):
             ends[-1] = min(ends[-1], float(t.max()))
@@ -296,12 +292,19 @@ def _read_summary(h) -> dict:
     return r
 
 
+def _wall_load(h) -> np.ndarray | None:
+    """The side-wall load [N] of the rotation rows (time series `wall_load`); None without it."""
+    ts = h["timeseries"]
+    if "wall_load" not in ts:
+        return None
+    return ts["wall_load"][:][ts["stage"][:] == ROTATE_ROW_STAGE]
+
+
 def _side_wall_load(h, sel) -> float:
     """Mean side-wall load [N] over the rotation rows `sel`; NaN without rows or without the column."""
-    ts = h["timeseries"]
-    if "wall_load" not in ts or not sel.any():
+    load = _wall_load(h)
+    if load is None or not sel.any():
         return NAN
-    load = ts["wall_load"][:][ts["stage"][:] == ROTATE_ROW_STAGE]
     return float(np.mean(load[sel]))
 
 
