@@ -107,3 +107,21 @@ class Progress:
             self.bar.close()
             self.bar = None
             self.label = None
+
+
+class Throughput:
+    """A stage loop's speed since it started in this process: particle-steps per second of
+    wall-clock time, and the wall-clock seconds its remaining steps take at that speed."""
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.n = sim.model.particle_count
+        self.t0, self.s0 = time.perf_counter(), sim.step_count
+
+    def rate(self) -> float:
+        """Particle-steps per second [1/s] so far."""
+        return self.n * (self.sim.step_count - self.s0) / max(time.perf_counter() - self.t0, 1e-9)
+
+    def eta(self, steps_left: int, rate: float) -> float:
+        """Wall-clock seconds [s] of `steps_left` more steps at `rate` particle-steps/s."""
+        return steps_left * self.n / max(rate, 1e-9)

@@ -20,12 +20,12 @@ resumed inside a stage skips the set-up and continues the stepping.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 from warpdem.engine import STANDARD_GRAVITY, subset_state
 from warpdem.stirring import measure, rain
+from warpdem.stirring.progress import Throughput
 
 
 class Stage:
@@ -208,9 +208,7 @@ class Rotate(Stage):
         total_steps = der.rotation_steps
         step_in_stage = int(round((sim.time - meta["t_rot0"]) / der.dt))
         snap = r.cfg.output.snapshot_every_turns
-        n = sim.model.particle_count
-        t_wall = time.perf_counter()
-        s0 = sim.step_count
+        speed = Throughput(sim)
         while step_in_stage < total_steps:
             k = min(r.every, total_steps - step_in_stage)
             if snap > 0 and r.mesh_turns() + 1e-9 >= meta["next_snapshot_turn"]:
@@ -222,8 +220,8 @@ class Rotate(Stage):
             step_in_stage = int(round((sim.time - meta["t_rot0"]) / der.dt))
             if sim.step_count % r.every == 0:
                 row = r.row(self.row)
-                rate = n * (sim.step_count - s0) / max(time.perf_counter() - t_wall, 1e-9)
-                eta = (total_steps - step_in_stage) * n / max(rate, 1e-9)
+                rate = speed.rate()
+                eta = speed.eta(total_steps - step_in_stage, rate)
                 r.progress.update(
                     "5 rotate",
                     f"{row['turns']:.3f}/{turns:g} turns, t = {sim.time:.4f} s, drag {row['drag_force']:.4g} N, "

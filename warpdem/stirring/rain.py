@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 
@@ -30,6 +29,7 @@ from warpdem.engine import STANDARD_GRAVITY, subset_state
 from warpdem.engine.insertion import InsertionSchedule
 from warpdem.errors import ConfigError
 from warpdem.stirring import measure
+from warpdem.stirring.progress import Throughput
 
 METHODS = ("lattice", "rain")
 SLAB_FRACTION = 0.2  # the default slab is the thinnest that one batch fills to this volume fraction
@@ -270,16 +270,17 @@ def pour_above(r, stage) -> None:
         r.enter()
     total, count, first = r.summary["pour_above_steps"], r.summary["rain_above_beads"], r.summary["rain_above_first_id"]
     n = r.sim.model.particle_count
-    t_wall, s_wall = time.perf_counter(), r.sim.step_count
+    speed = Throughput(r.sim)
     try:
         # in time-series chunks, as one advance() would run them, with a progress line: the
         # stage lasts the whole rain (count / rain_rate of simulated time)
-        while (done := r.sim.step_count - r.meta["stage_step0"]) < total:
+        done = r.sim.step_count - r.meta["stage_step0"]
+        while done < total:
             r.advance(min(r.every, total - done), stage.row)
             done = r.sim.step_count - r.meta["stage_step0"]
             rained = n - first - r.sim.parked_count()
-            rate = n * (r.sim.step_count - s_wall) / max(time.perf_counter() - t_wall, 1e-9)
-            eta = (total - done) * n / max(rate, 1e-9)
+            rate = speed.rate()
+            eta = speed.eta(total - done, rate)
             r.progress.update(
                 "3 pour_above (rain)",
                 f"t = {r.sim.time:.4f} s, {rained:,} of {count:,} beads rained in, {rate:.3e} particle-steps/s, ETA {eta:.0f} s",

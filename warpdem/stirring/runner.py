@@ -27,7 +27,7 @@ from warpdem.stirring import measure, restart
 from warpdem.stirring.apparatus import Apparatus
 from warpdem.stirring.config import Scenario
 from warpdem.stirring.guards import check_memory, refuse_writing_over_the_input, resolve_device, scenario_names
-from warpdem.stirring.progress import Progress
+from warpdem.stirring.progress import Progress, Throughput
 from warpdem.stirring.protocol import PROTOCOL, ROW_STAGE, STAGES
 from warpdem.stirring.record import Record
 from warpdem.stirring.restart import NEW_META, RESUME_MAY_CHANGE, scenario_changes
@@ -244,8 +244,7 @@ class Runner:
         max_time = self.cfg.settle.max_time if max_time is None else max_time
         n = sim.model.particle_count
         chunk = max(self.every, int(round(0.01 / self.stage_dt() / self.every)) * self.every)
-        t_wall = time.perf_counter()
-        s_wall = sim.step_count
+        speed = Throughput(sim)
         # a run paused (or killed after a checkpoint) right at a check point resumes there with
         # that check still to make: it is made before stepping on
         on_check_point = sim.step_count > s0 and (sim.step_count - s0) % chunk == 0
@@ -257,7 +256,7 @@ class Runner:
                 on_check_point = False
                 ke = sim.diagnostics()["kinetic_energy"] / n
                 el = sim.time - t0
-                rate = n * (sim.step_count - s_wall) / max(time.perf_counter() - t_wall, 1e-9)
+                rate = speed.rate()
                 self.progress.update(
                     label,
                     f"t = {sim.time:.4f} s, KE/bead = {ke:.3e} J (target {thr:.1e}), {rate:.3e} particle-steps/s",
