@@ -1,4 +1,5 @@
-"""Lane use of the CUDA particle walk, counted on the host from a stirred packing.
+"""Lane use of a one-thread-per-bead particle walk, counted on the host from a stirred packing:
+why CUDA's walk deals a warp's contacts out to its threads (`particle_forces_balanced`).
 
 `particle_forces_two_pass` runs one thread per bead, 32 beads (in storage order, sorted along
 the cell grid at each rebuild) to a warp. A warp's overlap pass lasts as long as its longest

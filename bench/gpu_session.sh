@@ -15,7 +15,8 @@
 #   suite     the engine tests on cuda:0
 #   study     a study sweep (default scenarios/study/study_rain.sweep.yaml) on cuda:0 for STUDY_WALL s, resumed
 #             by the next call on the warm machine; complete points analysed and reduced into $OUT, every
-#             point's log with the calls' record in $OUT/study_logs.tgz
+#             point's log with the calls' record in $OUT/study_logs.tgz; STUDY_DONE="results/A.h5 ..."
+#             marks points finished on earlier machines as complete (not run, not returned again)
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -86,11 +87,15 @@ for part in "$@"; do
       # Dask and pandas for the sweep: .devwarp/wheels/sweep (bench/device_wheels.sh), carried
       python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .devwarp/wheels/sweep/*.whl 2>&1 | tail -1
       study=${STUDY:-scenarios/study/study_rain.sweep.yaml}
+      # points finished on an earlier machine (STUDY_DONE: their reduced files, e.g. results/NAME.h5)
+      # count as complete in a fresh /tmp/study, so that the sweep goes on with the next
+      mkdir -p /tmp/study
+      for f in ${STUDY_DONE:-}; do [ -f "/tmp/study/$(basename "$f")" ] || cp "$f" /tmp/study/; done
       timeout $(( ${STUDY_WALL:-420} + 60 )) python3 -m warpdem sweep "$study" -o /tmp/study --device cuda:0 \
         --max-wall ${STUDY_WALL:-420} 2>&1 | tee -a "$OUT/study.log" | tail -8
       for h5 in /tmp/study/*.h5; do
         name=$(basename "$h5" .h5)
-        [ -f "$OUT/$name.h5" ] && continue
+        [ -f "$OUT/$name.h5" ] || [ -f "results/$name.h5" ] && continue
         if python3 -m warpdem info "$h5" 2>/dev/null | grep -q "status: complete"; then
           for w in first-half-turn stationary; do python3 -m warpdem analyze "$h5" --window $w --device cuda:0 > /dev/null 2>&1; done
           python3 -m warpdem reduce "$h5" "$OUT/$name.h5" && cp "/tmp/study/$name.log" "$OUT/" 2>/dev/null

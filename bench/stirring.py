@@ -140,7 +140,7 @@ def kernel_split(sim, reps):
     groups = {
         "integration": [sim._clock, sim._vertices, sim._end_begin],  # a step inside a block (Simulation._block)
         "particle contacts": [forces.particles, forces.mirrored],
-        "mesh contacts": [forces.mesh],
+        "mesh contacts": list(forces.mesh or ()),
     }
     out = {}
     for g, launches in groups.items():
@@ -326,7 +326,7 @@ def main():
                     print(f"[{n} beads, skin {skin:g} d, mesh stream {stream}] failed: {exc!r}", flush=True)
                     continue
                 rows[-1]["mesh_stream"] = stream if run.sim.device.is_cuda else "n/a"
-                rows[-1]["walk"] = "lower-id" if run.sim.lower_side else "two-pass"
+                rows[-1]["walk"] = run.sim.walk.value
                 base = next((r["particle_steps_per_s"] for r in naive if r["beads"] == n), None)
                 rows[-1]["naive_particle_steps_per_s"] = base
                 rows[-1]["ratio_to_naive"] = rows[-1]["particle_steps_per_s"] / base if base else None

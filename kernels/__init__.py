@@ -8,9 +8,11 @@ control, contacts).
 - integrate: clock, mesh pose, velocity Verlet.
 - insert: parked beads activated at their scheduled step (insertion during a run).
 - neighbors: cell sort, Verlet list, pair-history remap.
+- pairs: one pair's contact from a neighbour slot, and the slot bit masks.
 - particle_contacts: particle-particle forces (one walk per device), with the walls' share.
 - walls: analytic walls: gap, contact law, per-wall sums.
-- mesh_contacts: near-mesh candidates and particle-triangle forces.
+- mesh_candidates: the near-mesh candidate triangles of a rebuild.
+- mesh_contacts: particle-triangle forces (on CUDA the candidates tested in lanes first).
 - diagnostics: energy, momentum and contact counts for the time series.
 - coarse: coarse-graining of stress and volume fraction on a grid (analysis).
 """
@@ -22,8 +24,10 @@ from . import (  # noqa: F401
     geometry,
     insert,
     integrate,
+    mesh_candidates,
     mesh_contacts,
     neighbors,
+    pairs,
     particle_contacts,
     types,
     walls,

@@ -1,235 +1,58 @@
 """Particle-particle contacts: one thread per particle gathers its pair forces, then its wall
-forces (`walls`).
+forces (`walls`); the pair itself is evaluated by the functions of `pairs`.
 
-Each device has one walk over a particle's neighbour slots, chosen at construction:
+Each device has one walk over a particle's neighbour slots (`walk_for`, chosen at
+construction); the bit masks of the first two hold 64 slots (MASK_SLOTS):
 
-- `particle_forces_two_pass` (CUDA): both partners evaluate each pair, in the pair's canonical
-  orientation (bitwise the same force on both sides); the slots in chunks of 32, first a cheap
-  overlap test per slot (clearing the springs of open pairs), then the contact law for the
-  touching slots only, taken in slot order from a bit mask. About half the slots touch, at
-  different slot numbers in neighbouring threads: in one walk a warp would run the law with
-  most of its threads idle; in two, the k-th contact of every thread runs together.
+- `particle_forces_balanced` (CUDA): both partners evaluate each pair, in the pair's
+  canonical orientation (bitwise the same force on both sides). Each thread first tests its
+  slots' overlaps (clearing the springs of open pairs), then the touching slots of the block's
+  BALANCE_BLOCK particles are dealt out to its threads in rounds, so that every thread runs a
+  contact law in every round although the particles have different numbers of contacts; each
+  particle sums its own contacts' results in slot order.
 - `particle_forces_once` (CPU): each pair evaluated once, by its lower-id particle, which
   adds the force and leaves it in the partner's slot (pair_recv, pair_out); the short
   `add_mirrored_pair_forces` then subtracts it from the partner: half the contact laws, no
   float atomics, an exact action-reaction. Only that side's spring is kept up to date.
+- `particle_forces_two_pass` (either device, more than MASK_SLOTS slots): the balanced walk's
+  arithmetic without the block: a thread tests its slots in chunks of 32, then runs the law
+  for its own touching ones. On the CPU it is bitwise the balanced walk.
 
 Sums run in slot order, so they are deterministic without atomics.
 """
 
+import enum
+
 import warp as wp
 
-from .contact_law import coulomb_cap, hertz_normal_force, hertz_tangential_coefficients, tangential_spring_update
+from .pairs import add_pair_both_sides, add_pair_lower_side, nth_set_bit, own_slots, pair_touches, pop_lowest_bit, vec8f
 from .types import ContactKind, ContactRecord, Flag, PairMaterial, radius_t, record, record_contact, vec_v
 from .walls import add_wall_forces, wall_contact, wall_gap, wall_lever
 
 wp.set_module_options({"enable_backward": False})
 
-
-@wp.func
-def pair_touches(xi: wp.vec3d, ri: wp.float64, j: int, x: wp.array(dtype=wp.vec3d), radius: wp.array(dtype=radius_t)):
-    """Whether particle j overlaps a particle of radius ri [m] at xi [m] (in float64)."""
-    dq = xi - x[j]
-    rs = ri + wp.float64(radius[j])
-    return wp.dot(dq, dq) < rs * rs
+# the slots a bit mask of the balanced and lower-id walks holds
+MASK_SLOTS = 64
+# particles per block of the balanced walk: one warp, whose touching slots are dealt out to its
+# threads in rounds of BALANCE_BLOCK (blocks of 64 and 128 measure slower: bench/RESULTS.md)
+BALANCE_BLOCK = wp.constant(32)
 
 
-@wp.func
-def pop_lowest_bit(mask: wp.uint64):
-    """The index of the lowest set bit of mask, and mask without it."""
-    return wp.bit_count(mask ^ (mask - wp.uint64(1))) - 1, mask & (mask - wp.uint64(1))
+class Walk(enum.Enum):
+    """The walks over a particle's neighbour slots (the module's docstring)."""
+
+    BALANCED = "balanced"
+    LOWER_ID = "lower-id"
+    TWO_PASS = "two-pass"
 
 
-# an overload (Warp dispatches on the argument type), for the two-pass walk's 32-slot chunks
-@wp.func
-def pop_lowest_bit(mask: wp.uint32):  # noqa: F811
-    """The index of the lowest set bit of mask, and mask without it."""
-    return wp.bit_count(mask ^ (mask - wp.uint32(1))) - 1, mask & (mask - wp.uint32(1))
+def walk_for(is_cuda: bool, max_neighbors: int) -> Walk:
+    """The device's walk for `max_neighbors` slots per particle."""
+    if max_neighbors > MASK_SLOTS:
+        return Walk.TWO_PASS
+    return Walk.BALANCED if is_cuda else Walk.LOWER_ID
 
 
-@wp.func
-def own_slots(side: wp.uint64, count: int):
-    """The bits of the first `count` slots whose pair this particle evaluates in the lower-id walk
-    (the partner has the higher id: the bits pair_side leaves clear)."""
-    mine = ~side
-    if count < 64:
-        mine = mine & ((wp.uint64(1) << wp.uint64(count)) - wp.uint64(1))
-    return mine
-
-
-# the lower-id walk: the record a pair's lower-id particle leaves for its partner: the force on
-# itself [N] (0-2), n x ft [N] (3-5), the overlap [m] (6); 32 bytes, one sector to gather
-vec8f = wp.types.vector(length=8, dtype=wp.float32)
-
-
-@wp.func
-def pair_law(
-    i: int,
-    s: int,
-    pid_i: int,
-    pairs: PairMaterial,
-    max_overlap_fraction: float,
-    h: float,
-    x: wp.array(dtype=wp.vec3d),
-    v: wp.array(dtype=vec_v),
-    w: wp.array(dtype=vec_v),
-    radius: wp.array(dtype=radius_t),
-    inv_mass: wp.array(dtype=float),
-    material: wp.array(dtype=wp.int32),
-    particle_id: wp.array(dtype=wp.int32),
-    nbr_index: wp.array2d(dtype=wp.int32),
-    pair_spring: wp.array2d(dtype=wp.vec3),
-    flags: wp.array(dtype=wp.int32),
-):
-    """The contact of particle i with the touching partner in its slot s, evaluated in the
-    pair's canonical orientation (a = lower persistent id), so that both partners compute
-    bitwise the same force and spring; the partners' data is read here rather than passed in
-    (fewer live registers; the reads hit the cache). Stores the slot's new spring. Returns the
-    force on a [N], n x ft [N], the overlap [m], the lever arms of a and b [m], b, and the
-    branch vector x_a - x_b [m]."""
-    j = nbr_index[s, i]
-    a = i
-    b = j
-    if particle_id[j] < pid_i:
-        a = j
-        b = i
-    d = x[a] - x[b]
-    ra64 = wp.float64(radius[a])
-    rb64 = wp.float64(radius[b])
-    rsum = ra64 + rb64
-    dist = wp.sqrt(wp.dot(d, d))
-    delta = float(rsum - dist)
-    n = wp.vec3(d / dist)
-    if delta > max_overlap_fraction * float(rsum):
-        flags[Flag.OVERLAP] = 1
-    k = material[a] * pairs.n_materials + material[b]
-    r_eff = float(ra64 * rb64 / rsum)
-    m_eff = 1.0 / (inv_mass[a] + inv_mass[b])
-    # the relative velocity and the law in float32 (the difference taken in the storage type)
-    vr = wp.vec3(v[a] - v[b])
-    vn = wp.dot(vr, n)
-    vt = vr - n * vn
-    ca = float(ra64) - 0.5 * delta
-    cb = float(rb64) - 0.5 * delta
-    vtr = vt + wp.cross(n, wp.vec3(w[a]) * ca + wp.vec3(w[b]) * cb)
-    beta = pairs.beta[k]
-    fn = hertz_normal_force(delta, vn, pairs.y_eff[k], r_eff, m_eff, beta)
-    kt, gamma_t = hertz_tangential_coefficients(delta, pairs.g_eff[k], r_eff, m_eff, beta)
-    spring = tangential_spring_update(pair_spring[s, i], vtr, n, h)
-    ft, spring = coulomb_cap(spring, vtr, fn, kt, gamma_t, pairs.mu[k])
-    pair_spring[s, i] = spring
-    nxft = wp.cross(n, ft)
-    force = n * fn + ft
-    return force, nxft, delta, ca, cb, b, d
-
-
-@wp.func
-def add_pair_both_sides(
-    i: int,
-    s: int,
-    pid_i: int,
-    pairs: PairMaterial,
-    max_overlap_fraction: float,
-    h: float,
-    x: wp.array(dtype=wp.vec3d),
-    v: wp.array(dtype=vec_v),
-    w: wp.array(dtype=vec_v),
-    radius: wp.array(dtype=radius_t),
-    inv_mass: wp.array(dtype=float),
-    material: wp.array(dtype=wp.int32),
-    particle_id: wp.array(dtype=wp.int32),
-    nbr_index: wp.array2d(dtype=wp.int32),
-    pair_spring: wp.array2d(dtype=wp.vec3),
-    flags: wp.array(dtype=wp.int32),
-    rec: ContactRecord,
-    fsum: wp.vec3,
-    tsum: wp.vec3,
-):
-    """fsum, tsum plus the force [N] and torque [N m] on particle i from its partner in slot s
-    (the pair recorded by its lower-id side)."""
-    force, nxft, delta, ca, cb, b, d = pair_law(
-        i,
-        s,
-        pid_i,
-        pairs,
-        max_overlap_fraction,
-        h,
-        x,
-        v,
-        w,
-        radius,
-        inv_mass,
-        material,
-        particle_id,
-        nbr_index,
-        pair_spring,
-        flags,
-    )
-    if b != i:
-        if rec.enabled != 0:
-            record_contact(rec, ContactKind.PARTICLE, pid_i, particle_id[b], force, d, flags)
-        return fsum + force, tsum - ca * nxft
-    return fsum - force, tsum - cb * nxft
-
-
-@wp.func
-def add_pair_lower_side(
-    i: int,
-    s: int,
-    pid_i: int,
-    pairs: PairMaterial,
-    max_overlap_fraction: float,
-    h: float,
-    x: wp.array(dtype=wp.vec3d),
-    v: wp.array(dtype=vec_v),
-    w: wp.array(dtype=vec_v),
-    radius: wp.array(dtype=radius_t),
-    inv_mass: wp.array(dtype=float),
-    material: wp.array(dtype=wp.int32),
-    particle_id: wp.array(dtype=wp.int32),
-    nbr_index: wp.array2d(dtype=wp.int32),
-    pair_mirror: wp.array2d(dtype=wp.int32),
-    pair_spring: wp.array2d(dtype=wp.vec3),
-    pair_recv: wp.array(dtype=wp.uint64),
-    pair_out: wp.array2d(dtype=vec8f),
-    flags: wp.array(dtype=wp.int32),
-    rec: ContactRecord,
-    fsum: wp.vec3,
-    tsum: wp.vec3,
-):
-    """The lower-id walk (i is the pair's lower-id particle a): fsum, tsum plus the force [N]
-    and torque [N m] on i from its partner b in slot s; the force, n x ft and the overlap go to
-    b's own slot of i (pair_out[pair_mirror[s, i], b]), whose bit is set in pair_recv[b] (an
-    atomic OR: the same bits in any order), for b to subtract (`add_mirrored_pair_forces`)."""
-    force, nxft, delta, ca, cb, b, d = pair_law(
-        i,
-        s,
-        pid_i,
-        pairs,
-        max_overlap_fraction,
-        h,
-        x,
-        v,
-        w,
-        radius,
-        inv_mass,
-        material,
-        particle_id,
-        nbr_index,
-        pair_spring,
-        flags,
-    )
-    mb = pair_mirror[s, i]
-    if mb >= 0:
-        pair_out[mb, b] = vec8f(force[0], force[1], force[2], nxft[0], nxft[1], nxft[2], delta, 0.0)
-        wp.atomic_or(pair_recv, b, wp.uint64(1) << wp.uint64(mb))
-    if rec.enabled != 0:
-        record_contact(rec, ContactKind.PARTICLE, pid_i, particle_id[b], force, d, flags)
-    return fsum + force, tsum - ca * nxft
-
-
-# 80 registers a thread: 3 blocks of 256 threads per multiprocessor on sm_90 (uncapped: 2); the
-# occupancy is worth more than the small spill the cap causes (bench/registers.py, bench/RESULTS.md)
 @wp.kernel(cuda_max_registers=80)
 def particle_forces_two_pass(
     # model
@@ -262,10 +85,10 @@ def particle_forces_two_pass(
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
 ):
-    """The CUDA walk: both partners evaluate each pair; the slots in chunks of 32, the overlap
-    tests first, then the law for the touching ones. Then the analytic walls, whose force [N]
-    on the particle is also left in wall_contact_force[wall, i] (zero where it does not touch)
-    for `sum_wall_forces`."""
+    """The walk for more than MASK_SLOTS slots: both partners evaluate each pair; the slots in
+    chunks of 32, the overlap tests first, then the law for the touching ones. Then the
+    analytic walls, whose force [N] on the particle is also left in wall_contact_force[wall, i]
+    (zero where it does not touch) for `sum_wall_forces`."""
     i = wp.tid()
     h = float(dt[0])
     pid_i = particle_id[i]
@@ -304,7 +127,149 @@ def particle_forces_two_pass(
                 fsum,
                 tsum,
             )
+    fsum, tsum = add_wall_forces(
+        i,
+        pid_i,
+        xi,
+        ri,
+        wall_kind,
+        wall_point,
+        wall_axis,
+        wall_radius,
+        wall_material,
+        pairs,
+        max_overlap_fraction,
+        h,
+        v,
+        w,
+        inv_mass,
+        material,
+        wall_spring,
+        wall_contact_force,
+        flags,
+        rec,
+        fsum,
+        tsum,
+    )
+    f[i] = fsum
+    torque[i] = tsum
+
+
+@wp.kernel(cuda_max_registers=80)
+def particle_forces_balanced(
+    # model
+    wall_kind: wp.array(dtype=wp.int32),
+    wall_point: wp.array(dtype=wp.vec3d),
+    wall_axis: wp.array(dtype=wp.vec3d),
+    wall_radius: wp.array(dtype=wp.float64),
+    wall_material: wp.array(dtype=wp.int32),
+    # control
+    pairs: PairMaterial,
+    max_overlap_fraction: float,
+    dt: wp.array(dtype=wp.float64),
+    # state in
+    x: wp.array(dtype=wp.vec3d),
+    v: wp.array(dtype=vec_v),
+    w: wp.array(dtype=vec_v),
+    radius: wp.array(dtype=radius_t),
+    inv_mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    particle_id: wp.array(dtype=wp.int32),
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr_index: wp.array2d(dtype=wp.int32),
+    n: int,
+    # state in/out
+    pair_spring: wp.array2d(dtype=wp.vec3),
+    wall_spring: wp.array2d(dtype=wp.vec3),
+    # state out
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+    wall_contact_force: wp.array2d(dtype=wp.vec3),
+    flags: wp.array(dtype=wp.int32),
+    rec: ContactRecord,
+):
+    """The CUDA walk (up to MASK_SLOTS slots): each thread tests its particle's slots, then the
+    block's touching slots, in particle and slot order, are dealt out to its threads
+    BALANCE_BLOCK at a time; each particle sums its own contacts' results in slot order. Then
+    the analytic walls, as in `particle_forces_two_pass`. Launched over n rounded up to whole
+    blocks: the threads past n take part in the block's tile operations only."""
+    i = wp.tid()
+    lane = i % BALANCE_BLOCK
+    first = i - lane
+    valid = i < n
+    h = float(dt[0])
+    lo = wp.uint32(0)
+    hi = wp.uint32(0)
+    if valid:
+        xi = x[i]
+        ri = wp.float64(radius[i])
+        count = nbr_count[i]
+        for q in range(count):
+            if pair_touches(xi, ri, nbr_index[q, i], x, radius):
+                if q < 32:
+                    lo = lo | (wp.uint32(1) << wp.uint32(q))
+                else:
+                    hi = hi | (wp.uint32(1) << wp.uint32(q - 32))
+            else:
+                pair_spring[q, i] = wp.vec3(0.0)
+    t = wp.bit_count(lo) + wp.bit_count(hi)
+    t_tile = wp.tile(t)
+    off_tile = wp.tile_scan_exclusive(t_tile)
+    lo_tile = wp.tile(lo)
+    hi_tile = wp.tile(hi)
+    off = wp.untile(off_tile)
+    total = wp.tile_extract(off_tile, BALANCE_BLOCK - 1) + wp.tile_extract(t_tile, BALANCE_BLOCK - 1)
+    fsum = wp.vec3(0.0)
+    tsum = wp.vec3(0.0)
+    for rnd in range((total + BALANCE_BLOCK - 1) // BALANCE_BLOCK):
+        g = rnd * BALANCE_BLOCK + lane
+        fc = wp.vec3(0.0)
+        tc = wp.vec3(0.0)
+        if g < total:
+            # the bead owning item g: the last with off <= g (a bead without contacts has the
+            # next one's offset, and the search takes the last of equal offsets)
+            a = int(0)
+            b = int(BALANCE_BLOCK - 1)
+            while a < b:
+                mid = (a + b + 1) // 2
+                if wp.tile_extract(off_tile, mid) <= g:
+                    a = mid
+                else:
+                    b = mid - 1
+            s = nth_set_bit(wp.tile_extract(lo_tile, a), wp.tile_extract(hi_tile, a), g - wp.tile_extract(off_tile, a))
+            owner = first + a
+            fc, tc = add_pair_both_sides(
+                owner,
+                s,
+                particle_id[owner],
+                pairs,
+                max_overlap_fraction,
+                h,
+                x,
+                v,
+                w,
+                radius,
+                inv_mass,
+                material,
+                particle_id,
+                nbr_index,
+                pair_spring,
+                flags,
+                rec,
+                fc,
+                tc,
+            )
+        fc_tile = wp.tile(fc, preserve_type=True)
+        tc_tile = wp.tile(tc, preserve_type=True)
+        for gg in range(wp.max(off, rnd * BALANCE_BLOCK), wp.min(off + t, (rnd + 1) * BALANCE_BLOCK)):
+            fsum = fsum + wp.tile_extract(fc_tile, gg - rnd * BALANCE_BLOCK)
+            tsum = tsum + wp.tile_extract(tc_tile, gg - rnd * BALANCE_BLOCK)
+    if not valid:
+        return
     # the walls written out: as a call of add_wall_forces the sm_90 build spills more (bench/registers.py)
+    xi = x[i]
+    ri = wp.float64(radius[i])
+    pid_i = particle_id[i]
     nm = pairs.n_materials
     vi = wp.vec3(v[i])
     wi = wp.vec3(w[i])
@@ -314,15 +279,15 @@ def particle_forces_two_pass(
     if im > 0.0:
         mi = 1.0 / im
     for wl in range(wall_kind.shape[0]):
-        gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
-        delta = float(ri - gap)  # in float64: the gap is ~r, the overlap ~1e-5 r
+        gap, nw = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
+        delta = float(ri - gap)
         if delta > 0.0 and im > 0.0:
             if delta > max_overlap_fraction * 2.0 * r:
                 flags[Flag.WALL_OVERLAP] = 1
             k = material[i] * nm + wall_material[wl]
             force, tq, spring = wall_contact(
                 delta,
-                n,
+                nw,
                 vi,
                 wi,
                 r,
@@ -339,7 +304,7 @@ def particle_forces_two_pass(
             fsum = fsum + force
             tsum = tsum + tq
             if rec.enabled != 0:
-                record_contact(rec, ContactKind.WALL, pid_i, wl, force, wp.vec3d(n) * wall_lever(ri, gap), flags)
+                record_contact(rec, ContactKind.WALL, pid_i, wl, force, wp.vec3d(nw) * wall_lever(ri, gap), flags)
         else:
             wall_spring[wl, i] = wp.vec3(0.0)
             wall_contact_force[wl, i] = wp.vec3(0.0)
@@ -490,9 +455,9 @@ def add_mirrored_pair_forces(
 # ----------------------------------------------------------------------------------------
 
 
-def particle_forces(model, state, control, contacts, rec: ContactRecord, lower_side: bool):
-    """The particle and wall forces of the device's walk: `particle_forces_once` (lower_side) or
-    `particle_forces_two_pass`; the lower-id walk also needs `mirrored_forces` after it."""
+def particle_forces(model, state, control, contacts, rec: ContactRecord, walk: Walk):
+    """The particle and wall forces of `walk` (`walk_for`); the lower-id walk also needs
+    `mirrored_forces` after it."""
     m, st, ctl, c = model, state, control, contacts
     head = [
         m.wall_kind,
@@ -513,7 +478,7 @@ def particle_forces(model, state, control, contacts, rec: ContactRecord, lower_s
         c.nbr_count,
         c.nbr_index,
     ]
-    if lower_side:
+    if walk is Walk.LOWER_ID:
         inputs = head + [
             c.pair_side,
             c.pair_mirror,
@@ -528,8 +493,18 @@ def particle_forces(model, state, control, contacts, rec: ContactRecord, lower_s
             rec,
         ]
         return record(particle_forces_once, st.particle_count, inputs, st.device)
-    inputs = head + [c.pair_spring, c.wall_spring, st.particle_f, st.particle_t, c.wall_contact_force, st.flags, rec]
-    return record(particle_forces_two_pass, st.particle_count, inputs, st.device)
+    tail = [c.pair_spring, c.wall_spring, st.particle_f, st.particle_t, c.wall_contact_force, st.flags, rec]
+    n = st.particle_count
+    if walk is Walk.BALANCED and n > 0:
+        return wp.launch(
+            particle_forces_balanced,
+            dim=-(-n // BALANCE_BLOCK) * BALANCE_BLOCK,
+            inputs=head + [n] + tail,
+            device=st.device,
+            block_dim=BALANCE_BLOCK,
+            record_cmd=True,
+        )
+    return record(particle_forces_two_pass, n, head + tail, st.device)
 
 
 def mirrored_forces(state, contacts):

@@ -73,7 +73,7 @@ def test_wall_sums_match_the_contact_list(settled, device):
     np.testing.assert_allclose(sim.wall_torques(), wt, rtol=1e-12, atol=1e-14 * weight)
 
 
-@pytest.mark.parametrize("max_neighbors", [32, 65], ids=["lower_side_on_cpu", "two_pass"])
+@pytest.mark.parametrize("max_neighbors", [32, 65], ids=["device_walk", "two_pass"])
 def test_history_survives_rebuilds_resorting_and_reload(settled, device, max_neighbors):
     # The settled state is saved and loaded into (a) a plain simulation and (b) one that
     # rebuilds its lists every 3 steps and reverses both the storage order and every

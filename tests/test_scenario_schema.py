@@ -91,6 +91,7 @@ def test_stored_scenario_round_trips_and_drops_removed_engine_keys():
         ("container.diameter", -0.04, "container.diameter = -0.04: allowed range is (0, 100] m"),
         ("beads.E", "stiff", "beads.E = 'stiff': must be a number [Pa]"),
         ("stirrer.facets", 32.5, "stirrer.facets = 32.5: must be an integer"),
+        ("engine.max_mesh_candidates", 300, "engine.max_mesh_candidates = 300: allowed range is [1, 256]"),
         ("output.vtk", "yes", "output.vtk = 'yes': must be true or false"),
         ("beads.colour", "red", "beads.colour: unknown key"),
         ("stirer", {"length": 1}, "stirer: unknown key"),

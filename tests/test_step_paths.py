@@ -1,9 +1,14 @@
 """The engine's equivalent step paths give the same state: the fused half kicks of a block of
-steps against blocks of one step, and the CPU's lower-id pair walk against the two-pass walk of
-CUDA, on beads resting on a turning mesh (every force kernel contributes)."""
+steps against blocks of one step, and the device's pair walk (lower-id on the CPU, balanced on
+CUDA) against the two-pass walk, on beads resting on a turning mesh (every force kernel
+contributes)."""
 
 import numpy as np
 from util import beads_on_turntable
+
+import warpdem as wd
+from warpdem.kernels import mesh_contacts
+from warpdem.kernels.particle_contacts import Walk
 
 
 def test_fused_half_kicks_equal_single_steps(device):
@@ -24,16 +29,17 @@ def test_fused_half_kicks_equal_single_steps(device):
     np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)
 
 
-def test_cpu_walks_agree(device):
-    # The CPU evaluates each pair once, by its lower-id particle, when a particle has at most
-    # 64 neighbour slots, and with the two-pass walk of CUDA (both partners) above. The same
-    # contacts and the same contact law on the same inputs: the springs are bitwise equal; the
-    # per-particle sums run in another order: a sum of k float32 terms is exact to
-    # k * eps_32 * sum|terms| (k <= 12 here, eps_32 = 6e-8), so forces and torques agree to
-    # 1e-6 of the largest.
+def test_device_walk_agrees_with_the_two_pass_walk(device):
+    # Up to 64 neighbour slots the CPU evaluates each pair once, by its lower-id particle, and
+    # CUDA deals a warp's touching slots out to its threads; above, both take the two-pass walk.
+    # The same contacts and the same contact law on the same inputs: on the CPU the springs are
+    # bitwise equal; the per-particle sums run in another order (and CUDA contracts the sums'
+    # multiply-adds into FMAs differently in the two kernels): a sum of k float32 terms is exact
+    # to k * eps_32 * sum|terms| (k <= 12 here, eps_32 = 6e-8), so forces and torques agree to
+    # 1e-6 of the largest, and CUDA's springs to 1e-6 of theirs.
     lower = beads_on_turntable(device)
     both = beads_on_turntable(device, max_neighbors=65)
-    assert lower.lower_side == (device == "cpu") and not both.lower_side
+    assert lower.walk is (Walk.LOWER_ID if device == "cpu" else Walk.BALANCED) and both.walk is Walk.TWO_PASS
     lower.run(1500)
     assert lower.diagnostics()["contacts_particle"] > 100
     start = lower.get_state()
@@ -43,6 +49,44 @@ def test_cpu_walks_agree(device):
     a, b = lower.get_state(), both.get_state()
     np.testing.assert_array_equal(a["particle_x"], b["particle_x"])  # the drift uses the step's start forces
     np.testing.assert_array_equal(a["pair_ids"], b["pair_ids"])
-    np.testing.assert_array_equal(a["pair_spring"], b["pair_spring"])
+    if device == "cpu":
+        np.testing.assert_array_equal(a["pair_spring"], b["pair_spring"])
+    else:
+        np.testing.assert_allclose(a["pair_spring"], b["pair_spring"], rtol=0, atol=1e-6 * np.abs(b["pair_spring"]).max())
     for k in ("particle_f", "particle_t"):
         np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6 * np.abs(b[k]).max())
+
+
+def test_flagged_mesh_candidates_equal_the_tested_ones(device, monkeypatch):
+    # CUDA tests a particle's candidate triangles in eight lanes first (mesh_touching) and
+    # mesh_forces_flagged takes the flagged ones; the CPU's mesh_forces tests them itself. The
+    # same tests and the same law: on the CPU the state is bitwise equal over many steps; on
+    # CUDA the two kernels may contract multiply-adds differently, so one step from the same
+    # state is compared, the float32 mesh sums of k <= 4 terms to 4 * eps_32 of the largest.
+    own = beads_on_turntable(device)
+    monkeypatch.setattr(mesh_contacts, "candidates_flagged", lambda is_cuda: not is_cuda)
+    other = beads_on_turntable(device)
+    launches = {"cpu": (1, 2)}.get(device, (2, 1))  # (test and) forces launches of own, other
+    assert (len(own._forces.mesh), len(other._forces.mesh)) == launches
+    if device == "cpu":
+        own.run(1500)
+        other.run(1500)
+    else:
+        own.run(1500)
+        other.load_state(own.get_state())
+        for sim in (own, other):
+            sim.run(1)
+    assert own.diagnostics()["contacts_mesh"] > 20
+    a, b = own.get_state(), other.get_state()
+    for k in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "mesh_ids", "mesh_spring"):
+        if device == "cpu" or k in ("particle_x", "mesh_ids"):
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        else:
+            np.testing.assert_allclose(a[k], b[k], rtol=0, atol=2.4e-7 * np.abs(b[k]).max(), err_msg=k)
+
+
+def test_mesh_candidates_above_the_touching_flags_are_refused():
+    # mesh_touching keeps one 32-bit word of flags per lane: 32 x MESH_LANES candidates
+    problems = wd.SimulationConfig(max_mesh_candidates=32 * mesh_contacts.MESH_LANES + 1).problems(1e-3)
+    assert any("max_mesh_candidates = 257: allowed range is [1, 256]" in p for p in problems), problems
+    assert not wd.SimulationConfig(max_mesh_candidates=256).problems(1e-3)

@@ -23,7 +23,7 @@ pytest.importorskip("distributed", reason="warpdem sweep needs Dask distributed 
 
 from warpdem.analysis.runfile import ROTATE_ROW_STAGE  # noqa: E402
 from warpdem.stirring.protocol import STAGES  # noqa: E402
-from warpdem.sweep.run import output_status, run_sweep, worker_devices  # noqa: E402
+from warpdem.sweep.run import in_order, output_status, run_sweep, worker_devices  # noqa: E402
 from warpdem.sweep.spec import SweepError, auto_name, expand, load_sweep, resolved_point  # noqa: E402
 from warpdem.sweep.table import collect  # noqa: E402
 
@@ -333,3 +333,35 @@ def test_study_sweeps_make_the_former_study_scenarios():
         assert text is not None, f"{name}.yaml: neither in the tree nor in git"
         expected = resolved_point(json.dumps(yaml.safe_load(text)))
         assert resolved_point(points[name].yaml_text()) == expected, name
+
+
+def test_points_start_in_the_files_order_the_resumed_first(tmp_path):
+    # A worker with resource slots (the sweep's local cluster) takes its queued tasks last in,
+    # first out unless they carry priorities: one slot, five tasks, the third with a checkpoint.
+    # The worker runs in this process (processes=False), so the tasks note their order here.
+    import distributed  # noqa: PLC0415
+
+    todo = []
+    for k in range(5):
+        ckpt = tmp_path / f"p{k}.h5.ckpt"
+        if k == 2:
+            ckpt.write_text("")
+        todo.append({"name": f"p{k}", "paths": {"checkpoint": str(ckpt)}})
+    _RAN.clear()
+    cluster = distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None, resources={"warpdem_slot": 1}
+    )
+    with cluster, distributed.Client(cluster) as client:
+        futures = [
+            client.submit(_note, r["name"], key=f"p-{r['name']}", pure=False, priority=p, resources={"warpdem_slot": 1})
+            for r, p in in_order(todo)
+        ]
+        distributed.wait(futures)
+    assert _RAN == ["p2", "p0", "p1", "p3", "p4"]
+
+
+_RAN = []
+
+
+def _note(name):
+    _RAN.append(name)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from warpdem.kernels.mesh_contacts import MESH_LANES
 from warpdem.kernels.types import Flag
 
 # the overlap stops: where the limit is set, and that a stopped run can go on
@@ -56,8 +57,8 @@ STOP_TEXT = {
 # the stop flags in the order their messages are listed
 STOPS = tuple(f for f in Flag if f != Flag.REBUILD)
 
-# the CPU's walk keeps a bit mask of 64 neighbour slots per particle
-LOWER_SIDE_MAX_NEIGHBORS = 64
+# the touching flags of mesh_touching: one 32-bit word per lane
+MAX_MESH_CANDIDATES = 32 * MESH_LANES
 
 
 @dataclass
@@ -66,8 +67,9 @@ class SimulationConfig:
 
     skin: Verlet skin [m]; the list holds pairs closer than r_i + r_j + skin and is rebuilt
         when something moved more than skin/2 (default 0.2 x the largest diameter).
-    max_neighbors: neighbour (and pair-history) slots per particle. On the CPU up to 64 use its
-        lower-id walk (`kernels.particle_contacts`), more the two-pass walk of CUDA.
+    max_neighbors: neighbour (and pair-history) slots per particle. Up to 64 use the device's
+        walk (`kernels.particle_contacts`: balanced on CUDA, lower-id on the CPU), more the
+        two-pass walk.
     max_mesh_candidates: triangles remembered per near-mesh particle between rebuilds.
     max_mesh_contacts: mesh-contact history slots per particle (distinct features touched).
     max_near_mesh_particles: particles that may be near a mesh at once (default: all).
@@ -115,6 +117,11 @@ class SimulationConfig:
             val = getattr(self, name)
             if not isinstance(val, (int, np.integer)) or val < lo:
                 p.append(f"{name} = {val!r}: must be an integer >= {lo}")
+        if isinstance(self.max_mesh_candidates, (int, np.integer)) and self.max_mesh_candidates > MAX_MESH_CANDIDATES:
+            p.append(
+                f"max_mesh_candidates = {self.max_mesh_candidates!r}: allowed range is [1, {MAX_MESH_CANDIDATES}] "
+                "(the touching flags hold 32 candidates per lane)"
+            )
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
             val = getattr(self, name)
             if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):

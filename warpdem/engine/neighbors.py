@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from warpdem.kernels import mesh_contacts, neighbors
+from warpdem.kernels import mesh_candidates, neighbors
 from warpdem.kernels.types import CellGrid
 
 # the most cells of the dense grid; a larger domain gets larger cells
@@ -43,10 +43,10 @@ class NeighborSearch:
         self._neighbors = neighbors.neighbors(st, c, self)
         self._remap = neighbors.remap_history(st, c)
         self._mirror = neighbors.pair_mirror(st, c) if c.lower_side else None
-        self._bounds = mesh_contacts.bounds(model, st, self)
-        self._candidates = mesh_contacts.candidates(model, st, c, self)
-        self._mark_near = mesh_contacts.near_flags(model, st, c)
-        self._clear_far = mesh_contacts.clear_far(model, st, c)
+        self._bounds = mesh_candidates.bounds(model, st, self)
+        self._candidates = mesh_candidates.candidates(model, st, c, self)
+        self._mark_near = mesh_candidates.near_flags(model, st, c)
+        self._clear_far = mesh_candidates.clear_far(model, st, c)
         self._at_build = neighbors.at_build(st, c)
         self._flags = neighbors.rebuild_flags(st, c, self.alternate_sort)
 

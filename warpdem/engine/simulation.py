@@ -20,7 +20,7 @@ import numpy as np
 import warp as wp
 
 import warpdem.engine.snapshot as snapshot
-from warpdem.engine.config import LOWER_SIDE_MAX_NEIGHBORS, SimulationConfig
+from warpdem.engine.config import SimulationConfig
 from warpdem.engine.controls import RuntimeParameters
 from warpdem.engine.insertion import Insertion, InsertionSchedule
 from warpdem.engine.model import Model
@@ -39,7 +39,7 @@ class _ContactForces:
 
     particles: wp.Launch
     mirrored: wp.Launch | None
-    mesh: wp.Launch | None
+    mesh: tuple[wp.Launch, ...] | None  # the candidates' tests (CUDA), then the forces
 
 
 class Simulation(HostViews, RuntimeParameters):
@@ -72,14 +72,14 @@ class Simulation(HostViews, RuntimeParameters):
         self.config = cfg
         self.device = dev = model.device
         self.skin = float(cfg.skin if cfg.skin is not None else 0.2 * d_max)
-        # the particle-force walk of the device (kernels.particle_contacts): the lower-id walk on the CPU
-        self.lower_side = dev.is_cpu and cfg.max_neighbors <= LOWER_SIDE_MAX_NEIGHBORS
+        # the particle-force walk of the device and slot count (kernels.particle_contacts)
+        self.walk = particle_contacts.walk_for(dev.is_cuda, cfg.max_neighbors)
         self.state = State(model)
         self._insertion = Insertion(insertion, model.particle_count, dev) if insertion is not None else None
         if self._insertion is not None:
             self._insertion.park(self.state)
         self.control = Control(model, dt, cfg.damping, cfg.max_overlap_fraction)
-        self.contacts = Contacts(model, cfg, self.lower_side)
+        self.contacts = Contacts(model, cfg, self.walk is particle_contacts.Walk.LOWER_ID)
         self.search = NeighborSearch(model, self.state, self.contacts, cfg, self.skin)
         # capture_if takes a one-element condition; outside a graph on CUDA it reads it back
         self._rebuild_flag = self.state.flags[Flag.REBUILD : Flag.REBUILD + 1]
@@ -121,8 +121,8 @@ class Simulation(HostViews, RuntimeParameters):
     def _contact_force_launches(self, rec) -> _ContactForces:
         m, st, ctl, c = self.model, self.state, self.control, self.contacts
         return _ContactForces(
-            particle_contacts.particle_forces(m, st, ctl, c, rec, self.lower_side),
-            particle_contacts.mirrored_forces(st, c) if self.lower_side else None,
+            particle_contacts.particle_forces(m, st, ctl, c, rec, self.walk),
+            particle_contacts.mirrored_forces(st, c) if c.lower_side else None,
             mesh_contacts.forces(m, st, ctl, c, rec),
         )
 
@@ -183,7 +183,8 @@ class Simulation(HostViews, RuntimeParameters):
             return
         main = wp.get_stream(self.device)
         side.wait_stream(main)
-        self._forces.mesh.launch(stream=side)
+        for launch in self._forces.mesh:
+            launch.launch(stream=side)
         _evaluate(self._forces, mesh=False)
         main.wait_stream(side)
 
@@ -327,7 +328,8 @@ def _evaluate(forces: _ContactForces, mesh: bool = True):
     forces.particles.launch()
     _launch(forces.mirrored)
     if mesh:
-        _launch(forces.mesh)
+        for launch in forces.mesh or ():
+            launch.launch()
 
 
 __all__ = ["Simulation", "SimulationConfig", "State", "Control", "Contacts", "subset_state"]

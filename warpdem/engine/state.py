@@ -13,7 +13,8 @@ import warp as wp
 
 from warpdem.engine.model import Model
 from warpdem.errors import ConfigError
-from warpdem.kernels.particle_contacts import vec8f
+from warpdem.kernels.mesh_contacts import MESH_LANES
+from warpdem.kernels.pairs import vec8f
 from warpdem.kernels.types import FLAG_COUNT, PairMaterial, radius_t, vec_v
 
 # the numpy dtypes of the device storage of velocities and spins (per component) and radii
@@ -180,6 +181,8 @@ class Contacts:
         self.near_particle = wp.zeros(cap, dtype=wp.int32, device=dev)
         self.near_ntris = wp.zeros(cap, dtype=wp.int32, device=dev)
         self.near_tris = wp.zeros((C, cap), dtype=wp.int32, device=dev)
+        # bit j of row l: candidate l + j MESH_LANES touches and owns its contact (mesh_touching)
+        self.scratch_touching = wp.zeros((MESH_LANES, cap), dtype=wp.int32, device=dev)
         self.near_flag = wp.zeros(n, dtype=wp.int32, device=dev)  # the near slot + 1; 0: not near a mesh
         self.scratch_key = wp.zeros((K, cap), dtype=wp.int32, device=dev)
         self.scratch_point = wp.zeros((K, cap), dtype=wp.vec3d, device=dev)

@@ -24,6 +24,7 @@ from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
 from warpdem.engine import STANDARD_GRAVITY
+from warpdem.engine.config import MAX_MESH_CANDIDATES
 from warpdem.engine.materials import RANGES, Material, MaterialTable, beta_from_restitution, rayleigh_time
 from warpdem.errors import ConfigError
 from warpdem.stirring import rain
@@ -218,7 +219,7 @@ class Output(_Section):
 class Engine(_Section):
     skin: Num | None = num(None, 0.0, 1.0, lo_open=True, unit="m", doc="Verlet skin (default 0.2 d)")
     max_neighbors: Int = num(32, 1, 1024, doc="neighbour slots per bead")
-    max_mesh_candidates: Int = num(64, 1, 4096, doc="triangles remembered per bead near the stirrer")
+    max_mesh_candidates: Int = num(64, 1, MAX_MESH_CANDIDATES, doc="triangles remembered per bead near the stirrer")
     max_mesh_contacts: Int = num(6, 1, 64, doc="stirrer contact history slots per bead")
     max_overlap_fraction: Num = num(0.1, 0.0, 0.5, lo_open=True, doc="stop when an overlap exceeds this fraction of d")
     check_every: Int = num(100, 1, 10**6, unit="steps", doc="steps per captured graph between host checks")

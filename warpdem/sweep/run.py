@@ -71,6 +71,16 @@ def _die_with_parent():  # pragma: no cover  (runs in the child between fork and
         pass
 
 
+def in_order(todo: list[dict]) -> list[tuple[dict, int]]:
+    """The points to run in the order they start, with their Dask priorities (higher runs
+    first): those with a checkpoint to resume first, then the others, each in the sweep file's
+    order. Submitted in this order and with these priorities, since a worker starts the first
+    task it gets at once and, with resource slots, takes the queued ones last in, first out."""
+    n = len(todo)
+    ranked = [(r, (2 * n if os.path.exists(r["paths"]["checkpoint"]) else n) - k) for k, r in enumerate(todo)]
+    return sorted(ranked, key=lambda rp: -rp[1])
+
+
 def run_point(
     name: str, paths: dict, device: str | None = None, max_wall: float | None = None, deadline: float | None = None
 ) -> dict:
@@ -397,7 +407,7 @@ def run_sweep(
     # --max-wall bounds the whole sweep: a point started later gets the time left
     started = time.time()
     deadline = started + max_wall if max_wall is not None else None
-    for r in todo:
+    for r, priority in in_order(todo):
         kw = {"resources": {RESOURCE: 1}} if slotted else {}
         f = client.submit(
             run_point,
@@ -408,6 +418,7 @@ def run_sweep(
             deadline,
             key=f"warpdem-{r['name']}-{token}",
             pure=False,
+            priority=priority,
             **kw,
         )
         futures[f] = r["name"]

@@ -1,0 +1,91 @@
+"""The balanced walk (CUDA's: a warp's touching slots dealt out to its threads) against the
+two-pass walk it reorganises: the same laws on the same inputs summed in the same slot order.
+On the CPU, where the block's threads run as fibers (wp.config.enable_cpu_blocks) and nothing
+contracts multiply-adds, the state is bitwise equal over many steps; on CUDA the two kernels'
+float32 sums round differently (FMA contraction), so one step from the same state is compared
+at the sums' rounding."""
+
+import numpy as np
+import pytest
+import warp as wp
+from util import beads_on_turntable
+
+import warpdem as wd
+from warpdem.kernels import particle_contacts
+from warpdem.kernels.particle_contacts import MASK_SLOTS, Walk
+
+KEYS = ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "pair_ids", "pair_spring")
+
+
+@pytest.fixture
+def balanced(device, monkeypatch):
+    """Builds with the balanced walk up to MASK_SLOTS slots on either device."""
+    if device == "cpu":
+        monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+        monkeypatch.setattr(particle_contacts, "walk_for", lambda is_cuda, m: Walk.BALANCED if m <= MASK_SLOTS else Walk.TWO_PASS)
+
+
+def _agree(a, b, device, k_max):
+    # CUDA: one step's sums of at most k_max float32 terms are exact to k_max * eps_32 *
+    # sum|terms| (eps_32 = 6e-8); positions are drifted with the step's start forces (bitwise)
+    for key in KEYS:
+        if device == "cpu" or key in ("particle_x", "pair_ids"):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        else:
+            bound = k_max * 6e-8 * np.abs(b[key]).max()
+            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=bound, err_msg=key)
+
+
+def _compare(walked, two_pass, device, steps, k_max):
+    """CPU: `steps` steps of each, bitwise. CUDA: `steps` of the two-pass walk, then one step of
+    each from that state, to the sums' rounding."""
+    if device == "cpu":
+        for sim in (walked, two_pass):
+            sim.run(steps)
+    else:
+        two_pass.run(steps)
+        start = two_pass.get_state()
+        for sim in (walked, two_pass):
+            sim.load_state(start)
+            sim.run(1)
+    _agree(walked.get_state(), two_pass.get_state(), device, k_max)
+
+
+def test_balanced_walk_is_the_two_pass_walk(device, balanced):
+    two_pass = beads_on_turntable(device, max_neighbors=MASK_SLOTS + 1)
+    walked = beads_on_turntable(device)
+    assert walked.walk is Walk.BALANCED and two_pass.walk is Walk.TWO_PASS
+    _compare(walked, two_pass, device, 1500, k_max=12)
+    assert two_pass.diagnostics()["contacts_particle"] > 100
+    if device == "cpu":
+        assert walked.rebuilds == two_pass.rebuilds > 1
+
+
+def _crowded(device, **cfg):
+    # a bead of 6 mm among 1 mm beads pressed onto it: more than 32 touching slots on the big
+    # bead, so its mask's upper word is used; no gravity; pressed on by a
+    # constant force, with a spin (tangential springs)
+    mats = wd.MaterialTable()
+    p = mats.add(wd.Material("bead", 1e7, 0.3, 2500.0))
+    mats.set_pair(p, p, e=0.5, mu=0.5)
+    b = wd.ModelBuilder(mats, gravity=(0, 0, 0))
+    b.add_particle((0.0, 0.0, 0.0), 3e-3, p)
+    n = 60
+    k = np.arange(n) + 0.5
+    polar, azim = np.arccos(1 - 2 * k / n), np.pi * (1 + 5**0.5) * k  # a Fibonacci sphere
+    u = np.stack([np.sin(polar) * np.cos(azim), np.sin(polar) * np.sin(azim), np.cos(polar)], 1)
+    b.add_particles(u * (3.5e-3 - 2e-6), 0.5e-3, p, w=np.cross(u, [0.0, 0.0, 30.0]))
+    model = b.finalize(device)
+    sim = wd.Simulation(model, dt=0.1 * wd.rayleigh_time(0.5e-3, 2500.0, 1e7, 0.3), config=wd.SimulationConfig(**cfg))
+    sim.set_external_forces(np.vstack([np.zeros((1, 3)), -2e-4 * u]))  # [N], pressing them on
+    return sim
+
+
+def test_balanced_walk_with_more_than_32_contacts_on_a_bead(device, balanced):
+    box = ((-0.01,) * 3, (0.01,) * 3)
+    two_pass = _crowded(device, max_neighbors=MASK_SLOTS + 1, domain=box)
+    walked = _crowded(device, max_neighbors=MASK_SLOTS, domain=box)
+    assert walked.walk is Walk.BALANCED and two_pass.walk is Walk.TWO_PASS
+    _compare(walked, two_pass, device, 300, k_max=61)
+    assert int(walked.contacts.nbr_count.numpy().max()) > 32
+    assert len(walked.get_state()["pair_ids"]) > 32
