@@ -120,7 +120,7 @@ class SimulationConfig:
         if isinstance(self.max_mesh_candidates, (int, np.integer)) and self.max_mesh_candidates > MAX_MESH_CANDIDATES:
             p.append(
                 f"max_mesh_candidates = {self.max_mesh_candidates!r}: allowed range is [1, {MAX_MESH_CANDIDATES}] "
-                "(the touching flags hold 32 candidates per lane)"
+                "(CUDA's mesh_touching flags hold 32 candidates a lane; the same limit on every device)"
             )
         for name in ("max_near_mesh_particles", "max_recorded_contacts"):
             val = getattr(self, name)
