@@ -17,6 +17,9 @@
 #             by the next call on the warm machine; complete points analysed and reduced into $OUT, every
 #             point's log with the calls' record in $OUT/study_logs.tgz; STUDY_DONE="results/A.h5 ..."
 #             marks points finished on earlier machines as complete (not run, not returned again)
+#   pack      the checkpoints of the study's paused points packed into $OUT/travel, 6 parts a call
+#             (alone in its call; PACK_FROM=6, 12, ... for the rest)
+#   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -103,6 +106,38 @@ for part in "$@"; do
       done
       # every point's log, the calls' record and the table, in one file (at most 8 come back)
       (cd /tmp/study && tar -czf "$OUT/study_logs.tgz" $(ls *.log calls.jsonl table.md 2>/dev/null)) ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile study)" ;;
+    pack)
+      # the checkpoints of the points paused in /tmp/study, packed (warpdem checkpoint pack) into
+      # /tmp/pack of the machine, and their manifests and parts PACK_FROM (default 0) to
+      # PACK_FROM + 5 copied into $OUT/travel: at most 8 files come back, gpu.txt one of them,
+      # so run it alone in its call, and again with PACK_FROM=6 ... while parts are left
+      for ck in /tmp/study/*.h5.ckpt; do
+        [ -f "$ck" ] || continue
+        name=$(basename "$ck" .h5.ckpt)
+        python3 -m warpdem info "/tmp/study/$name.h5" 2>/dev/null | grep -q "status: complete" && continue
+        [ -f "/tmp/pack/$name.h5.ckpt.travel.json" ] || python3 -m warpdem checkpoint pack "$ck" /tmp/pack --part-mib ${PART_MIB:-15.9}
+      done
+      mkdir -p "$OUT/travel"
+      from=${PACK_FROM:-0}
+      sent=0
+      for f in /tmp/pack/*.travel.json /tmp/pack/*.part-*; do
+        [ -f "$f" ] || continue
+        case $f in *.part-*) k=$((10#${f##*.part-})); { [ $k -lt $from ] || [ $sent -ge 6 ]; } && continue; sent=$((sent + 1)) ;; esac
+        cp "$f" "$OUT/travel/"
+      done
+      ls -la "$OUT/travel"; echo "pack: parts in /tmp/pack: $(ls /tmp/pack/*.part-* 2>/dev/null | wc -l), sent $sent from $from" ;;
+    unpack)
+      # packed checkpoints carried in .devwarp/travel, over as many calls as their size needs (each
+      # call's parts are kept in /tmp/travel); one whose parts are all there becomes
+      # /tmp/study/NAME.h5.ckpt, which the next `study` resumes (the output rebuilt from it)
+      mkdir -p /tmp/travel /tmp/study
+      cp .devwarp/travel/* /tmp/travel/ 2>/dev/null
+      for m in /tmp/travel/*.travel.json; do
+        [ -f "$m" ] || continue
+        ck=/tmp/study/$(basename "$m" .travel.json)
+        [ -f "$ck" ] && { echo "unpack: $ck is there"; continue; }
+        python3 -m warpdem checkpoint unpack "$m" "$ck" || echo "unpack: $(basename "$m"): not all parts yet (carry the rest)"
+      done ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile study pack unpack)" ;;
   esac
 done

@@ -346,6 +346,24 @@ def test_memory_is_checked_before_running(section, values, needle, tmp_path):
 
 
 # ---------------------------------------------------------------- 6. resume that works
+def test_checkpoint_packed_to_travel_resumes_in_a_fresh_folder(small_run, tmp_path, capsys):
+    # what moves a paused GPU run to the next machine: the checkpoint packed into parts,
+    # unpacked elsewhere without the output; the resume rebuilds the output from it and its
+    # time series are bitwise the first machine's (the checkpoint comes back bitwise)
+    parts = tmp_path / "parts"
+    assert main(["checkpoint", "pack", small_run["out"] + ".ckpt", str(parts), "--part-mib", "1"]) == 0
+    assert "unpack with: warpdem checkpoint unpack" in capsys.readouterr().out
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    out = str(fresh / "run.h5")
+    assert main(["checkpoint", "unpack", str(parts / "run.h5.ckpt.travel.json"), out + ".ckpt"]) == 0
+    assert main(["run", small_run["yaml"], "-o", out, "--device", "cpu", "--resume"]) == 0
+    with h5py.File(out, "r") as h, h5py.File(small_run["out"], "r") as a:
+        assert "rebuilt_from_checkpoint" in h.attrs
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(h["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)
+
+
 def test_moved_scenario_resumes(small_run, tmp_path):
     out = _copy_run(small_run, tmp_path)
     moved = tmp_path / "elsewhere"

@@ -70,6 +70,8 @@ def swept(tmp_path_factory):
     one = _sweep_file(tmp / "one.sweep.yaml", {"beads.E": [5.0e6], "seed": [1]})
     rc_pause = run_sweep(one, out, workers=1, device="cpu", max_wall=1.0, progress_every=5, log=lines["pause"].append)
     paused = {n: output_status(os.path.join(out, n + ".h5")) for n in NAMES}
+    # the paused point's output removed, its checkpoint kept (as one moved from another machine)
+    os.remove(os.path.join(out, NAMES[0] + ".h5"))
     full = _sweep_file(tmp / "t.sweep.yaml", GRID)
     t0 = time.time()
     rc_run = run_sweep(full, out, workers=2, device="cpu", progress_every=5, log=lines["run"].append)
@@ -115,6 +117,9 @@ def test_paused_point_resumes_from_its_checkpoint(swept):
     starts = [line for line in log.splitlines() if line.startswith("sweep: ") and " start " in line]
     assert len(starts) == 2 and "resume" in starts[1] and "--resume" in starts[1]
     assert f"{NAMES[0]} complete" in "\n".join(swept["lines"]["run"])
+    # its output was removed after the pause: the resume rebuilt it from the checkpoint
+    with h5py.File(os.path.join(swept["out"], NAMES[0] + ".h5"), "r") as h:
+        assert "rebuilt_from_checkpoint" in h.attrs
 
 
 def test_finished_sweep_runs_nothing_again(swept):

@@ -86,6 +86,15 @@ def _parser() -> argparse.ArgumentParser:
         default="float32",
         help="analysis fields rounded to float32 without their principal axes (default: a third of the size) or kept bitwise",
     )
+    ck = sub.add_parser("checkpoint", help="pack a run's checkpoint into parts to move it to another machine, or unpack it")
+    cks = ck.add_subparsers(dest="action", required=True)
+    cp = cks.add_parser("pack", help="CKPT into DIR: parts of at most --part-mib MiB and a manifest (NAME.travel.json)")
+    cp.add_argument("checkpoint", help="a run's checkpoint (OUTPUT.h5.ckpt)")
+    cp.add_argument("dir", help="the folder the parts go to")
+    cp.add_argument("--part-mib", type=float, default=15.0, help="largest part [MiB] (default 15)")
+    cu = cks.add_parser("unpack", help="the parts listed by MANIFEST, checked, back into a checkpoint (bitwise the packed one)")
+    cu.add_argument("manifest", help="DIR/NAME.travel.json written by pack (the parts beside it)")
+    cu.add_argument("checkpoint", help="the checkpoint to write (OUTPUT.h5.ckpt next to the run's output; never replaced)")
     add_sweep_arguments(sub.add_parser("sweep", help=SWEEP_HELP))
     add_table_arguments(sub.add_parser("table", help=TABLE_HELP))
     return p
@@ -164,6 +173,22 @@ def _reduce(args) -> int:
     return 0
 
 
+def _checkpoint(args) -> int:
+    from warpdem.io import travel  # noqa: PLC0415
+
+    if args.action == "pack":
+        paths = travel.pack(args.checkpoint, args.dir, part_bytes=int(args.part_mib * 2**20))
+        size = sum(os.path.getsize(p) for p in paths[:-1])
+        print(
+            f"packed {args.checkpoint} ({os.path.getsize(args.checkpoint) / 2**20:.1f} MiB) into {len(paths) - 1} parts "
+            f"of {size / 2**20:.1f} MiB in all; unpack with: warpdem checkpoint unpack {paths[-1]} CHECKPOINT"
+        )
+        return 0
+    record = travel.unpack(args.manifest, args.checkpoint)
+    print(f"wrote {args.checkpoint} ({len(record['parts'])} parts checked); resume with: warpdem run SCENARIO -o OUTPUT --resume")
+    return 0
+
+
 def _plot(args) -> int:
     from warpdem.viz.plots import plot  # noqa: PLC0415  (loads matplotlib or pyvista: only when a command runs)
 
@@ -215,6 +240,7 @@ COMMANDS = {
     "run": _run,
     "info": _info,
     "reduce": _reduce,
+    "checkpoint": _checkpoint,
     "plot": _plot,
     "analyze": _analyze,
     "demo": _demo,

@@ -98,13 +98,15 @@ def run_point(
         if left < min(30.0, 0.1 * (max_wall or 0.0)) or left <= 0:
             return {"name": name, "state": "deferred", "rc": None, "wall": 0.0, "skipped": True, "device": device, "left": left}
         max_wall = left if max_wall is None else min(max_wall, left)
-    resume = os.path.exists(ckpt) and os.path.exists(out)
+    # a checkpoint is resumed, with its output or without (a checkpoint moved from another
+    # machine: the run rebuilds the output from it), never written over
+    resume = os.path.exists(ckpt)
     cmd = [sys.executable, "-m", "warpdem", "run", paths["yaml"], "-o", out]
     if device:
         cmd += ["--device", device]
     if resume:
         cmd.append("--resume")
-    elif os.path.exists(out) or os.path.exists(ckpt):
+    elif os.path.exists(out):
         # what is left of a point that failed or stopped before its first checkpoint: the sweep owns DIR
         cmd.append("--overwrite")
     if max_wall is not None:
@@ -353,7 +355,7 @@ def run_sweep(
             )
     todo = [r for r in rows if r["status"] != "complete"]
     done = len(rows) - len(todo)
-    resume = sum(1 for r in todo if os.path.exists(r["paths"]["checkpoint"]) and r["status"] is not None)
+    resume = sum(1 for r in todo if os.path.exists(r["paths"]["checkpoint"]))
     log(f"sweep: {len(rows)} points in {out_dir}: {done} complete, {resume} to resume, {len(todo) - resume} to start")
     if not todo:
         log(f"sweep: {len(rows)}/{len(rows)} complete, nothing to run")
