@@ -90,3 +90,41 @@ def test_mesh_candidates_above_the_touching_flags_are_refused():
     problems = wd.SimulationConfig(max_mesh_candidates=32 * mesh_contacts.MESH_LANES + 1).problems(1e-3)
     assert any("max_mesh_candidates = 257: allowed range is [1, 256]" in p for p in problems), problems
     assert not wd.SimulationConfig(max_mesh_candidates=256).problems(1e-3)
+
+
+def _bead_on_a_fan(device, n_around=252):
+    # a bead resting on the face of triangle 249 of a flat fan of 252 (1.43 deg a sector), near
+    # enough to the centre that all 252 are candidates: triangle 249 is candidate 249, flagged in
+    # the sign bit (bit 31) of lane 1; its neighbours, which the bead touches on their edges,
+    # in bit 31 of lanes 0 and 2 and bit 30 of lane 7. The deepest contact, 249's face, wins
+    # the merge, so a lost flag changes the force.
+    mats = wd.MaterialTable()
+    bead = mats.add(wd.Material("bead", 1e7, 0.3, 2500.0))
+    wall = mats.add(wd.Material("wall", 1e8, 0.3, 2500.0))
+    for m2 in (bead, wall):
+        mats.set_pair(bead, m2, e=0.6, mu=0.5)
+    fan = wd.disc(0.01, n_around)
+    c = fan.vertices[fan.triangles[249]].mean(axis=0)
+    r = 1e-3
+    b = wd.ModelBuilder(mats)
+    b.add_particle(tuple(1.2e-3 * c / np.linalg.norm(c) + np.array([0.0, 0.0, r - 1e-7])), r, bead, w=(0.0, 0.0, 5.0))
+    b.add_mesh(fan, wall)
+    model = b.finalize(device)
+    cfg = wd.SimulationConfig(skin=1e-3, max_mesh_candidates=256, check_every=100)
+    return wd.Simulation(model, 0.1 * wd.rayleigh_time(r, 2500.0, 1e7, 0.3), config=cfg)
+
+
+def test_flagged_mesh_candidates_in_the_last_bits(device, monkeypatch):
+    own = _bead_on_a_fan(device)
+    monkeypatch.setattr(mesh_contacts, "candidates_flagged", lambda is_cuda: not is_cuda)
+    other = _bead_on_a_fan(device)
+    for sim in (own, other):
+        sim.run(300)
+    assert int(own.contacts.near_ntris.numpy()[0]) == 252
+    assert own.diagnostics()["contacts_mesh"] == 1
+    a, b = own.get_state(), other.get_state()
+    for k in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "mesh_spring"):
+        if device == "cpu":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        else:  # 300 steps of one bead on a plane: no chaos; the float32 sums' rounding
+            np.testing.assert_allclose(a[k], b[k], rtol=1e-5, atol=1e-12, err_msg=k)
