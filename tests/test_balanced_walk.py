@@ -8,7 +8,7 @@ at the sums' rounding."""
 import numpy as np
 import pytest
 import warp as wp
-from util import beads_on_turntable
+from util import beads_on_turntable, paths_agree
 
 import warpdem as wd
 from warpdem.kernels import particle_contacts
@@ -25,30 +25,8 @@ def balanced(device, monkeypatch):
         monkeypatch.setattr(particle_contacts, "walk_for", lambda is_cuda, m: Walk.BALANCED if m <= MASK_SLOTS else Walk.TWO_PASS)
 
 
-def _agree(a, b, device, k_max):
-    # CUDA: one step's sums of at most k_max float32 terms are exact to k_max * eps_32 *
-    # sum|terms| (eps_32 = 6e-8); positions are drifted with the step's start forces (bitwise)
-    for key in KEYS:
-        if device == "cpu" or key in ("particle_x", "pair_ids"):
-            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-        else:
-            bound = k_max * 6e-8 * np.abs(b[key]).max()
-            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=bound, err_msg=key)
-
-
 def _compare(walked, two_pass, device, steps, k_max):
-    """CPU: `steps` steps of each, bitwise. CUDA: `steps` of the two-pass walk, then one step of
-    each from that state, to the sums' rounding."""
-    if device == "cpu":
-        for sim in (walked, two_pass):
-            sim.run(steps)
-    else:
-        two_pass.run(steps)
-        start = two_pass.get_state()
-        for sim in (walked, two_pass):
-            sim.load_state(start)
-            sim.run(1)
-    _agree(walked.get_state(), two_pass.get_state(), device, k_max)
+    paths_agree(walked, two_pass, device, steps, KEYS, ("particle_x", "pair_ids"), k_max)
 
 
 def test_balanced_walk_is_the_two_pass_walk(device, balanced):

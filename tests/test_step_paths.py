@@ -4,7 +4,7 @@ CUDA) against the two-pass walk, on beads resting on a turning mesh (every force
 contributes)."""
 
 import numpy as np
-from util import beads_on_turntable
+from util import beads_on_turntable, paths_agree
 
 import warpdem as wd
 from warpdem.kernels import mesh_contacts
@@ -68,21 +68,9 @@ def test_flagged_mesh_candidates_equal_the_tested_ones(device, monkeypatch):
     other = beads_on_turntable(device)
     launches = {"cpu": (1, 2)}.get(device, (2, 1))  # (test and) forces launches of own, other
     assert (len(own._forces.mesh), len(other._forces.mesh)) == launches
-    if device == "cpu":
-        own.run(1500)
-        other.run(1500)
-    else:
-        own.run(1500)
-        other.load_state(own.get_state())
-        for sim in (own, other):
-            sim.run(1)
+    keys = ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "mesh_ids", "mesh_spring")
+    paths_agree(own, other, device, 1500, keys, ("particle_x", "mesh_ids"), k_max=4)
     assert own.diagnostics()["contacts_mesh"] > 20
-    a, b = own.get_state(), other.get_state()
-    for k in ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "mesh_ids", "mesh_spring"):
-        if device == "cpu" or k in ("particle_x", "mesh_ids"):
-            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-        else:
-            np.testing.assert_allclose(a[k], b[k], rtol=0, atol=2.4e-7 * np.abs(b[k]).max(), err_msg=k)
 
 
 def test_mesh_candidates_above_the_touching_flags_are_refused():

@@ -17,6 +17,32 @@ def one_material(E, nu, rho, e, mu, wall_E=None):
     return mats, p, w
 
 
+EPS_32 = 6e-8  # float32 rounding, relative
+
+
+def paths_agree(first, second, device, steps, keys, exact, k_max):
+    """Two simulations of one system taking different kernel paths. CPU: `steps` steps of each,
+    then `keys` of their states bitwise. CUDA, where the two kernels may contract multiply-adds
+    into FMAs differently: `steps` of `second`, then one step of each from that state; the
+    `exact` keys bitwise (positions drift with the step's start forces), the others to the
+    rounding of a sum of at most k_max float32 terms, k_max * EPS_32 * max|value|."""
+    if device == "cpu":
+        for sim in (first, second):
+            sim.run(steps)
+    else:
+        second.run(steps)
+        start = second.get_state()
+        for sim in (first, second):
+            sim.load_state(start)
+            sim.run(1)
+    a, b = first.get_state(), second.get_state()
+    for key in keys:
+        if device == "cpu" or key in exact:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        else:
+            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=k_max * EPS_32 * np.abs(b[key]).max(), err_msg=key)
+
+
 def overlap_history(sim, steps, fn):
     """Run `steps` single steps and return an array of fn(sim) after each."""
     out = []
