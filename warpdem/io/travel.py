@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def unpack(manifest: str, ckpt: str) -> dict:
     missing = [p for p in parts if not os.path.exists(p)]
     if missing:
         raise ConfigError([f"the packing of {record['checkpoint']} lacks {', '.join(map(os.path.basename, missing))}"])
-    data = b"".join(open(p, "rb").read() for p in parts)
+    data = b"".join(Path(p).read_bytes() for p in parts)
     if len(data) != record["bytes"] or hashlib.sha256(data).hexdigest() != record["sha256"]:
         raise ConfigError(
             [
