@@ -103,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
 def _run(args) -> int:
     from warpdem.stirring.config import Scenario  # noqa: PLC0415  (loads pydantic: only when a command runs)
     from warpdem.stirring.progress import configure_logging  # noqa: PLC0415  (idem)
-    from warpdem.stirring.runner import Terminated, run_scenario  # noqa: PLC0415  (idem)
+    from warpdem.stirring.runner import SIGTERM, Terminated, run_scenario  # noqa: PLC0415  (idem)
 
     if args.resume and args.overwrite:
         raise ConfigError(["--resume and --overwrite: choose one (continue the run, or start anew over it)"])
@@ -111,10 +111,8 @@ def _run(args) -> int:
     configure_logging()
     out = args.output or scn.name + ".h5"
 
-    def terminate(signum, frame):
-        raise Terminated()
-
-    previous = signal.signal(signal.SIGTERM, terminate)
+    SIGTERM.pending = False
+    previous = signal.signal(signal.SIGTERM, SIGTERM)
     try:
         summary = run_scenario(scn, out, device=args.device, resume=args.resume, max_wall=args.max_wall, overwrite=args.overwrite)
     except Terminated:

@@ -34,6 +34,7 @@ from warpdem.stirring.restart import NEW_META, RESUME_MAY_CHANGE, scenario_chang
 
 __all__ = [
     "Runner",
+    "SIGTERM",
     "Terminated",
     "check_memory",
     "run_scenario",
@@ -50,7 +51,23 @@ class _Paused(Exception):
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised by the handler `warpdem run` installs: handled as an interrupt (Ctrl-C)."""
+    """SIGTERM (`SIGTERM`, the handler `warpdem run` installs): handled as an interrupt (Ctrl-C)."""
+
+
+class SigtermFlag:
+    """The SIGTERM handler `warpdem run` installs: it only notes the signal, and the step loop's
+    next check (`Runner.maybe_checkpoint`, after every chunk of steps) raises Terminated. Raised
+    in the handler itself, the exception could land in a finalizer or a weakref callback, where
+    Python prints it and carries on."""
+
+    def __init__(self):
+        self.pending = False
+
+    def __call__(self, signum, frame):
+        self.pending = True
+
+
+SIGTERM = SigtermFlag()
 
 
 class Runner:
@@ -198,7 +215,11 @@ class Runner:
         self._last_ckpt_step = sim.step_count
 
     def maybe_checkpoint(self) -> None:
-        """A checkpoint when one is due; after it, _Paused when the wall-clock budget is spent."""
+        """Terminated after a SIGTERM; else a checkpoint when one is due, and after it _Paused when
+        the wall-clock budget is spent."""
+        if SIGTERM.pending:
+            SIGTERM.pending = False
+            raise Terminated()
         out = self.cfg.output
         due = time.monotonic() - self._last_ckpt_wall >= out.checkpoint_every_seconds
         if out.checkpoint_every_steps:
