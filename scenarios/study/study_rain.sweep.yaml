@@ -3,8 +3,11 @@
 # with its preparation, beads rained in from the top (fill.method: rain; the stirrer placed at
 # h when the bed reaches it, the rain going on to the top), on the plateau of Fig. 3.
 #   warpdem sweep scenarios/study/study_rain.sweep.yaml -o results/study_rain --max-wall 540
-# (run it again, on the same or the next GPU machine, until every point is complete; the two
-# ends h/L 1 and 3.9 at 150 MPa decide, so they come first)
+# (run it again, on the same or the next GPU machine, until every point is complete). The
+# points run in the order listed: the two ends h/L 1 and 3.9 at 150 MPa, which decide the
+# depth question; then the controls, which say what moves it (the rained ends depend on
+# depth, and their side wall carries 2.5 % of the weight above the deep stirrer against the
+# loose lattice pour's 46 %); then the middle depths and the 1.5 GPa ends.
 #
 # Points (the stationary drag is the mean over the last stationary_turns turns):
 #   rain_E150MPa_h{1,3.9,2,3}L    150 MPa (E* = 4.1e6), 6 turns = the paper's 12 s, last 2 turns
@@ -31,10 +34,10 @@ base:
   # a rigid stirrer driven at a set speed can pinch a bead transiently beyond the 0.1 d default
   engine: {check_every: 500, max_overlap_fraction: 0.3}
 zip:
-  name: [rain_E150MPa_h1L, rain_E150MPa_h3.9L, rain_E150MPa_h2L, rain_E150MPa_h3L, rain_E1.5GPa_h1L, rain_E1.5GPa_h3.9L, lattice_E150MPa_h1L, lattice_E150MPa_h3.9L, rain_wallmu_E150MPa_h1L, rain_wallmu_E150MPa_h3.9L]
-  beads.E:                        [1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+9, 1.5e+9, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8]
-  stirrer.depth_over_L:           [1, 3.9, 2, 3, 1, 3.9, 1, 3.9, 1, 3.9]
-  stirrer.turns:                  [6, 6, 6, 6, 2, 2, 3, 3, 3, 3]
-  output.stationary_turns:        [2, 2, 2, 2, 1, 1, 1, 1, 1, 1]
-  fill.method:                    [rain, rain, rain, rain, rain, rain, lattice, lattice, rain, rain]
-  fill.side_wall_mu_during_fill:  [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.5]
+  name: [rain_E150MPa_h1L, rain_E150MPa_h3.9L, rain_wallmu_E150MPa_h3.9L, rain_wallmu_E150MPa_h1L, lattice_E150MPa_h3.9L, lattice_E150MPa_h1L, rain_E150MPa_h2L, rain_E150MPa_h3L, rain_E1.5GPa_h1L, rain_E1.5GPa_h3.9L]
+  beads.E:                        [1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+9, 1.5e+9]
+  stirrer.depth_over_L:           [1, 3.9, 3.9, 1, 3.9, 1, 2, 3, 1, 3.9]
+  stirrer.turns:                  [6, 6, 3, 3, 3, 3, 6, 6, 2, 2]
+  output.stationary_turns:        [2, 2, 1, 1, 1, 1, 2, 2, 1, 1]
+  fill.method:                    [rain, rain, rain, rain, lattice, lattice, rain, rain, rain, rain]
+  fill.side_wall_mu_during_fill:  [0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
