@@ -387,6 +387,10 @@ def test_one_run_per_configuration_and_the_field_reference():
     assert tables.field_reference(rows)["name"] == "5e+07_3.9_3"
     # without a stiff row, every row competes
     assert tables.field_reference([row(5e6, 1.0), row(5e6, 2.0), row(1e7, 3.9)])["name"] == "5e+06_2_1"
+    # the paper's preparation, once there is a stiff rained run, before a pour with more depths;
+    # a soft rained run does not count
+    rained = rows + [row(1.5e8, 1.0, pour="rain"), row(1.5e8, 3.9, pour="rain", turns=6), row(5e6, 3.9, pour="rain")]
+    assert tables.field_reference(rained)["name"] == "1.5e+08_3.9_6"
 
 
 def test_axis_profile_cut_and_ellipses(run_file, tmp_path):

@@ -410,8 +410,9 @@ def stiffness_series(rows, min_points: int = 2, by_pour: bool = False) -> tuple[
 
 def field_reference(rows) -> pd.Series:
     """The run Figs. 5-7 draw (one row), among drag_table rows of analysed files (the paper:
-    stiff beads, E* > 1e6, at h/L = 3.9, and Fig. 6 compares depths): among the rows with
-    E* > 1e6 (all rows if none, or if the rows carry no E_star), the (modulus, pour) analysed
+    its rained bed of stiff beads, E* > 1e6, at h/L = 3.9, and Fig. 6 compares depths): among
+    the rows with E* > 1e6 (all rows if none, or if the rows carry no E_star), the (modulus,
+    pour) of the paper's preparation (a pour named rain...) if any, else of any pour, analysed
     at the most requested depths (ties: the stiffer modulus, then the pour with the deeper
     run); of its runs, the deepest requested depth, and of those the longest (most turns)."""
     t = _table(rows)
@@ -426,8 +427,8 @@ def field_reference(rows) -> pd.Series:
         groups.setdefault((e, p), []).append(i)
 
     def rank(item):
-        (e, _), idx = item
-        return (len({cfg[i][2] for i in idx}), e, max(stiff["h_over_L"].iloc[i] for i in idx))
+        (e, p), idx = item
+        return (str(p).startswith("rain"), len({cfg[i][2] for i in idx}), e, max(stiff["h_over_L"].iloc[i] for i in idx))
 
     _, idx = max(groups.items(), key=rank)
     deepest = max(cfg[i][2] for i in idx)
