@@ -13,6 +13,7 @@ import warp as wp
 
 from warpdem.engine.model import Model
 from warpdem.errors import ConfigError
+from warpdem.kernels import mesh_contacts
 from warpdem.kernels.mesh_contacts import MESH_LANES
 from warpdem.kernels.pairs import vec8f
 from warpdem.kernels.types import FLAG_COUNT, PairMaterial, radius_t, vec_v
@@ -181,8 +182,10 @@ class Contacts:
         self.near_particle = wp.zeros(cap, dtype=wp.int32, device=dev)
         self.near_ntris = wp.zeros(cap, dtype=wp.int32, device=dev)
         self.near_tris = wp.zeros((C, cap), dtype=wp.int32, device=dev)
-        # bit j of row l: candidate l + j MESH_LANES touches and owns its contact (mesh_touching)
-        self.scratch_touching = wp.zeros((MESH_LANES, cap), dtype=wp.int32, device=dev)
+        # bit j of row l: candidate l + j MESH_LANES touches and owns its contact (mesh_touching;
+        # a placeholder where the candidates are tested by mesh_forces itself)
+        lanes = (MESH_LANES, cap) if mesh_contacts.candidates_flagged(dev.is_cuda) else (1, 1)
+        self.scratch_touching = wp.zeros(lanes, dtype=wp.int32, device=dev)
         self.near_flag = wp.zeros(n, dtype=wp.int32, device=dev)  # the near slot + 1; 0: not near a mesh
         self.scratch_key = wp.zeros((K, cap), dtype=wp.int32, device=dev)
         self.scratch_point = wp.zeros((K, cap), dtype=wp.vec3d, device=dev)

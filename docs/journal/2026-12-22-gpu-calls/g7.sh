@@ -1,0 +1,39 @@
+# One call (about 3 minutes) after the two parts of warp: the skip-clear variant (the balanced
+# walk clears springs and wall forces only where live masks say they may be non-zero;
+# docs/journal/2026-12-22-gpu-calls/skip-clear-ca2a95e.patch) against the head, same card and
+# packings: its CUDA tests, then 350k and 50k beads, each tree twice at 350k (head, variant,
+# head, variant) so that the call's drift shows.
+#   .devwarp/skipclear = git archive of the variant (kernels warpdem bench scenarios tests pyproject.toml README.md)
+# Carry .devwarp/skipclear, .devwarp/cpu_reference.npz, .devwarp/warp-env, .devwarp/wheels/run,
+# .devwarp/scripts (and part-ab on call 2).
+#   source .devwarp/warp-env [part-ab] && DEADLINE=200 bash .devwarp/scripts/g7.sh
+# (DEV=cpu BIG=10000 SMALL=5000 OUT=/tmp/g7 runs its plumbing here on the CPU)
+set -u
+export PYTHONUNBUFFERED=1
+L=/tmp/logs7; mkdir -p $L
+end=$(( $(date +%s) + ${DEADLINE:-200} ))
+left() { echo $(( end - $(date +%s) )); }
+cap() { l=$(( $(left) - 10 )); [ $l -lt $1 ] && echo $l || echo $1; }
+pack() { tar -czf $OUT/g7.tgz -C $L . ; }
+nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee $L/gpu.txt
+git log -1 --format='commit %H' 2>/dev/null | tee -a $L/gpu.txt
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .devwarp/wheels/run/*.whl 2>&1 | tail -1
+T=.devwarp/skipclear
+(cd $T && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+  timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_skipclear.log 2>&1)
+echo "skipclear tests: $(tail -1 $L/pytest_skipclear.log)"; pack
+bench() {  # bench TAG TREE BEADS
+  tag=$1; tree=$2; beads=$3
+  [ $(left) -lt 30 ] && { echo "skip $tag $beads: time"; return; }
+  B="--device ${DEV:-cuda:0} --beads $beads --skip 1000 --steps 3000 --split-reps 20 --cache /tmp/pk --mesh-stream on"
+  (cd $tree && PYTHONPATH=$PWD:${PYTHONPATH:-} timeout $(cap 100) python3 bench/stirring.py $B --json $L/${tag}_$beads.json > $L/${tag}_$beads.log 2>&1)
+  echo "$tag $beads: $(grep 'particle-steps/s, ' $L/${tag}_$beads.log | tail -1)"; pack
+}
+bench head . ${BIG:-350000}
+bench skipclear $T ${BIG:-350000}
+bench head2 . ${BIG:-350000}
+bench skipclear2 $T ${BIG:-350000}
+bench head . ${SMALL:-50000}
+bench skipclear $T ${SMALL:-50000}
+echo "left $(left) s" | tee -a $L/gpu.txt
+pack
