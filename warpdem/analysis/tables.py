@@ -114,6 +114,7 @@ SUMMARY_COLUMNS = (
     "side_wall_load_fraction",
     "fill_method",
     "z_drop_over_L",
+    "pressure_above_stirrer_dimensionless",
 )
 # every column of a run's row (run_summary), in order
 RUN_COLUMNS = (
@@ -136,7 +137,6 @@ RUN_COLUMNS = (
         "mu_during_pour",
         "scale",
         "analysed",
-        "pressure_above_stirrer_dimensionless",
     )
     + tuple(f"drag_{w}{s}" for w in WINDOWS for s in ("_dimensionless_bulk", "_spread", "_std", "_std_dimensionless", "_std_bin"))
 )

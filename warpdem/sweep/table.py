@@ -9,8 +9,9 @@ written by `warpdem sweep`); without one (results/), every DIR/*.h5 is a point w
 overrides. Each point's summary is warpdem.analysis.tables.run_summary of DIR/NAME.h5 (one row
 of a run, computed there for every table): the columns after the name and the overrides are
 `SUMMARY_COLUMNS` (status, bead count, packing fractions, h/L, the drags and their
-dimensionless forms, the walls' share), then the rest of `RUN_COLUMNS` (the scenario's E, E*,
-pour, ..., the drags' spreads and standard deviations, whether the file is analysed).
+dimensionless forms, the walls' share, z_drop and the pressure above the stirrer), then the
+rest of `RUN_COLUMNS` (the scenario's E, E*, pour, ..., the drags' spreads and standard
+deviations, whether the file is analysed).
 """
 
 from __future__ import annotations
