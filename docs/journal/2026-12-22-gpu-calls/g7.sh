@@ -1,13 +1,17 @@
-# One call (about 4 minutes) after the two parts of warp: the skip-clear variant (the balanced
-# walk clears springs and wall forces only where live masks say they may be non-zero;
-# docs/journal/2026-12-22-gpu-calls/skip-clear-ca2a95e.patch) against the head, same card and
-# packings: its CUDA tests, then 350k and 50k beads, each tree twice at 350k (head, variant,
-# head, variant) so that the call's drift shows; then Nsight Compute on the head's particle kernel.
-#   .devwarp/skipclear = git archive of the variant (kernels warpdem bench scenarios tests pyproject.toml README.md)
-# Carry .devwarp/skipclear, .devwarp/cpu_reference.npz, .devwarp/warp-env, .devwarp/wheels/run,
-# .devwarp/scripts (and part-ab on call 2).
-#   source .devwarp/warp-env [part-ab] && DEADLINE=270 bash .devwarp/scripts/g7.sh
-# (DEV=cpu BIG=10000 SMALL=5000 OUT=/tmp/g7 runs its plumbing here on the CPU)
+# One call (about 6 minutes) after the two parts of warp: two variants against the head, same
+# card and packings, each bitwise the head on the CPU:
+#   .devwarp/skipclear = skip-clear (docs/journal/2026-12-22-gpu-calls/skip-clear-ca2a95e.patch):
+#     the balanced walk clears springs and wall forces only where live masks say they may be non-zero;
+#   .devwarp/orient = storage-orient (storage-orient-4b85996.patch beside it): a pair's law in the
+#     orientation of the lower storage index, not the lower persistent id (no gather of the
+#     partner's id in the law pass; the springs turned at the rebuild's stash and remap).
+# Their CUDA tests, then 350k beads twice each (head, skipclear, orient, head, skipclear,
+# orient: the call's drift shows), 50k once each; then Nsight Compute on the head's particle kernel.
+# Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
+# Carry .devwarp/skipclear, .devwarp/orient, .devwarp/cpu_reference.npz, .devwarp/warp-env,
+# .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
+#   source .devwarp/warp-env [part-ab] && DEADLINE=380 bash .devwarp/scripts/g7.sh
+# (DEV=cpu BIG=10000 SMALL=10000 OUT=/tmp/g7 runs its plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
 L=/tmp/logs7; mkdir -p $L
@@ -18,10 +22,13 @@ pack() { tar -czf $OUT/g7.tgz -C $L . ; }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee $L/gpu.txt
 git log -1 --format='commit %H' 2>/dev/null | tee -a $L/gpu.txt
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .devwarp/wheels/run/*.whl 2>&1 | tail -1
-T=.devwarp/skipclear
-(cd $T && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
-  timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_skipclear.log 2>&1)
-echo "skipclear tests: $(tail -1 $L/pytest_skipclear.log)"; pack
+parity() {  # parity TAG TREE
+  (cd $2 && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+    timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_$1.log 2>&1)
+  echo "$1 tests: $(tail -1 $L/pytest_$1.log)"; pack
+}
+parity skipclear .devwarp/skipclear
+parity orient .devwarp/orient
 bench() {  # bench TAG TREE BEADS
   tag=$1; tree=$2; beads=$3
   [ $(left) -lt 30 ] && { echo "skip $tag $beads: time"; return; }
@@ -29,12 +36,14 @@ bench() {  # bench TAG TREE BEADS
   (cd $tree && PYTHONPATH=$PWD:${PYTHONPATH:-} timeout $(cap 100) python3 bench/stirring.py $B --json $L/${tag}_$beads.json > $L/${tag}_$beads.log 2>&1)
   echo "$tag $beads: $(grep 'particle-steps/s, ' $L/${tag}_$beads.log | tail -1)"; pack
 }
-bench head . ${BIG:-350000}
-bench skipclear $T ${BIG:-350000}
-bench head2 . ${BIG:-350000}
-bench skipclear2 $T ${BIG:-350000}
+for round in "" 2; do
+  bench head$round . ${BIG:-350000}
+  bench skipclear$round .devwarp/skipclear ${BIG:-350000}
+  bench orient$round .devwarp/orient ${BIG:-350000}
+done
 bench head . ${SMALL:-50000}
-bench skipclear $T ${SMALL:-50000}
+bench skipclear .devwarp/skipclear ${SMALL:-50000}
+bench orient .devwarp/orient ${SMALL:-50000}
 # Nsight Compute on the head's particle kernel (the balanced walk: no profile of it yet), with
 # the source counters that say where its stalls sit (the overlap pass, the dealing, the laws)
 if [ $(left) -ge 70 ] && [ "${DEV:-cuda:0}" != cpu ]; then
