@@ -10,7 +10,7 @@ sys.path.insert(0, "tests")
 from util import beads_on_turntable  # noqa: E402
 
 from warpdem.kernels import particle_contacts  # noqa: E402
-from warpdem.kernels.particle_contacts import MASK_SLOTS, Walk  # noqa: E402
+from warpdem.kernels.particle_contacts import Walk  # noqa: E402
 
 wp.config.quiet = True
 wp.config.enable_cpu_blocks = True
