@@ -1,6 +1,7 @@
 """Run the turntable system on the CPU with each walk for 1500 steps (rebuilds, walls, mesh),
 a get_state/load_state round trip midway, and save every state array: run once in each tree,
 then compare the two files bitwise."""
+
 import sys
 
 import numpy as np
