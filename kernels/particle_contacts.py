@@ -26,8 +26,8 @@ import enum
 import warp as wp
 
 from .pairs import add_pair_both_sides, add_pair_lower_side, nth_set_bit, own_slots, pair_touches, pop_lowest_bit, vec8f
-from .types import ContactKind, ContactRecord, Flag, PairMaterial, radius_t, record, record_contact, vec_v
-from .walls import add_wall_forces, wall_contact, wall_gap, wall_lever
+from .types import ContactRecord, PairMaterial, radius_t, record, vec_v
+from .walls import add_wall_forces
 
 wp.set_module_options({"enable_backward": False})
 
@@ -266,48 +266,32 @@ def particle_forces_balanced(
             tsum = tsum + wp.tile_extract(tc_tile, gg - rnd * BALANCE_BLOCK)
     if not valid:
         return
-    # the walls written out: as a call of add_wall_forces the sm_90 build spills more (bench/registers.py)
     xi = x[i]
     ri = wp.float64(radius[i])
-    pid_i = particle_id[i]
-    nm = pairs.n_materials
-    vi = wp.vec3(v[i])
-    wi = wp.vec3(w[i])
-    r = float(ri)
-    im = inv_mass[i]
-    mi = float(0.0)
-    if im > 0.0:
-        mi = 1.0 / im
-    for wl in range(wall_kind.shape[0]):
-        gap, nw = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
-        delta = float(ri - gap)
-        if delta > 0.0 and im > 0.0:
-            if delta > max_overlap_fraction * 2.0 * r:
-                flags[Flag.WALL_OVERLAP] = 1
-            k = material[i] * nm + wall_material[wl]
-            force, tq, spring = wall_contact(
-                delta,
-                nw,
-                vi,
-                wi,
-                r,
-                mi,
-                pairs.y_eff[k],
-                pairs.g_eff[k],
-                pairs.beta[k],
-                pairs.mu[k],
-                wall_spring[wl, i],
-                h,
-            )
-            wall_spring[wl, i] = spring
-            wall_contact_force[wl, i] = force
-            fsum = fsum + force
-            tsum = tsum + tq
-            if rec.enabled != 0:
-                record_contact(rec, ContactKind.WALL, pid_i, wl, force, wp.vec3d(nw) * wall_lever(ri, gap), flags)
-        else:
-            wall_spring[wl, i] = wp.vec3(0.0)
-            wall_contact_force[wl, i] = wp.vec3(0.0)
+    fsum, tsum = add_wall_forces(
+        i,
+        particle_id[i],
+        xi,
+        ri,
+        wall_kind,
+        wall_point,
+        wall_axis,
+        wall_radius,
+        wall_material,
+        pairs,
+        max_overlap_fraction,
+        h,
+        v,
+        w,
+        inv_mass,
+        material,
+        wall_spring,
+        wall_contact_force,
+        flags,
+        rec,
+        fsum,
+        tsum,
+    )
     f[i] = fsum
     torque[i] = tsum
 
