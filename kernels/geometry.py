@@ -11,6 +11,13 @@ from .types import Region
 
 
 @wp.func
+def closest_point_on(p: wp.vec3d, tri: wp.vec3i, vertex_world: wp.array(dtype=wp.vec3d)):
+    """`closest_point_triangle` of the mesh triangle with vertex indices tri into vertex_world [m]."""
+    cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    return cp, region
+
+
+@wp.func
 def closest_point_triangle(p: wp.vec3d, a: wp.vec3d, b: wp.vec3d, c: wp.vec3d):
     """Closest point of triangle abc to p and its region code (Ericson, Real-Time Collision
     Detection, 5.1.5), in float64 so that nanometre overlaps 0.2 m from the origin survive."""

@@ -4,7 +4,7 @@ near flags, and the mesh history of the particles that left the list."""
 
 import warp as wp
 
-from .geometry import closest_point_triangle
+from .geometry import closest_point_on
 from .types import Flag, radius_t, record
 
 wp.set_module_options({"enable_backward": False})
@@ -35,7 +35,7 @@ def in_box(p: wp.vec3d, lo: wp.vec3d, hi: wp.vec3d):
 
 @wp.func
 def point_triangle_distance_sq(p: wp.vec3d, tri: wp.vec3i, vertex_world: wp.array(dtype=wp.vec3d)):
-    cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    cp, region = closest_point_on(p, tri, vertex_world)
     d = p - cp
     return wp.dot(d, d)
 

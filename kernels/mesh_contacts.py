@@ -4,7 +4,7 @@ with their tangential history keyed by feature."""
 
 import warp as wp
 
-from .geometry import closest_point_triangle
+from .geometry import closest_point_on
 from .integrate import total_force
 from .types import ContactKind, ContactRecord, Flag, PairMaterial, Region, radius_t, record, record_contact, vec_v
 from .walls import wall_contact, wall_lever
@@ -44,8 +44,7 @@ def feature_key(
 
 @wp.func
 def region_of(p: wp.vec3d, t: int, tri_indices: wp.array(dtype=wp.vec3i), vertex_world: wp.array(dtype=wp.vec3d)):
-    tri = tri_indices[t]
-    cp, region = closest_point_triangle(p, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    cp, region = closest_point_on(p, tri_indices[t], vertex_world)
     return region
 
 
@@ -105,8 +104,7 @@ def touches_and_owns(
     vertex_world: wp.array(dtype=wp.vec3d),
 ):
     """True when the sphere (xi, ri64) touches triangle t at a feature that t owns."""
-    tri = tri_indices[t]
-    cp, region = closest_point_triangle(xi, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+    cp, region = closest_point_on(xi, tri_indices[t], vertex_world)
     dvec = xi - cp
     if wp.dot(dvec, dvec) >= ri64 * ri64:
         return False
@@ -264,8 +262,7 @@ def _mesh_forces(flagged: bool):
                 if (touching[c % MESH_LANES, k] >> (c / MESH_LANES)) & 1 == 0:
                     continue
             t = near_tris[c, k]
-            tri = tri_indices[t]
-            cp, region = closest_point_triangle(xi, vertex_world[tri[0]], vertex_world[tri[1]], vertex_world[tri[2]])
+            cp, region = closest_point_on(xi, tri_indices[t], vertex_world)
             dvec = xi - cp
             dist_sq = wp.dot(dvec, dvec)
             if wp.static(not flagged):
