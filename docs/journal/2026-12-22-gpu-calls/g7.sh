@@ -1,16 +1,18 @@
-# One call (about 6 minutes) after the two parts of warp: two variants against the head, same
-# card and packings, each bitwise the head on the CPU:
+# One call (about 8 minutes) after the two parts of warp: two variants against their base
+# (.devwarp/varbase = 4b85996, the kernels of both bases) and the head, same card and packings,
+# each bitwise its base on the CPU (the head too: it calls walls.add_wall_forces in the balanced
+# walk and geometry.closest_point_on in the mesh kernels, 114 -> 108 registers in mesh_forces):
 #   .devwarp/skipclear = skip-clear (docs/journal/2026-12-22-gpu-calls/skip-clear-ca2a95e.patch):
 #     the balanced walk clears springs and wall forces only where live masks say they may be non-zero;
 #   .devwarp/orient = storage-orient (storage-orient-4b85996.patch beside it): a pair's law in the
 #     orientation of the lower storage index, not the lower persistent id (no gather of the
 #     partner's id in the law pass; the springs turned at the rebuild's stash and remap).
-# Their CUDA tests, then 350k beads twice each (head, skipclear, orient, head, skipclear,
-# orient: the call's drift shows), 50k once each; then Nsight Compute on the head's particle kernel.
+# The CUDA tests of the head and both variants, then 350k beads twice each (base, head, skipclear,
+# orient, twice: the call's drift shows), 50k once each; then Nsight Compute on the head's particle kernel.
 # Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
-# Carry .devwarp/skipclear, .devwarp/orient, .devwarp/cpu_reference.npz, .devwarp/warp-env,
+# Carry .devwarp/varbase, .devwarp/skipclear, .devwarp/orient, .devwarp/cpu_reference.npz, .devwarp/warp-env,
 # .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
-#   source .devwarp/warp-env [part-ab] && DEADLINE=380 bash .devwarp/scripts/g7.sh
+#   source .devwarp/warp-env [part-ab] && DEADLINE=480 bash .devwarp/scripts/g7.sh
 # (DEV=cpu BIG=10000 SMALL=10000 OUT=/tmp/g7 runs its plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
@@ -27,6 +29,7 @@ parity() {  # parity TAG TREE
     timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_$1.log 2>&1)
   echo "$1 tests: $(tail -1 $L/pytest_$1.log)"; pack
 }
+parity head .
 parity skipclear .devwarp/skipclear
 parity orient .devwarp/orient
 bench() {  # bench TAG TREE BEADS
@@ -37,10 +40,12 @@ bench() {  # bench TAG TREE BEADS
   echo "$tag $beads: $(grep 'particle-steps/s, ' $L/${tag}_$beads.log | tail -1)"; pack
 }
 for round in "" 2; do
+  bench base$round .devwarp/varbase ${BIG:-350000}
   bench head$round . ${BIG:-350000}
   bench skipclear$round .devwarp/skipclear ${BIG:-350000}
   bench orient$round .devwarp/orient ${BIG:-350000}
 done
+bench base .devwarp/varbase ${SMALL:-50000}
 bench head . ${SMALL:-50000}
 bench skipclear .devwarp/skipclear ${SMALL:-50000}
 bench orient .devwarp/orient ${SMALL:-50000}
