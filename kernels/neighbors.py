@@ -182,12 +182,18 @@ def remap_pair_history(
     stash_spring: wp.array2d(dtype=wp.vec3),
     # out
     pair_spring: wp.array2d(dtype=wp.vec3),
+    pair_live: wp.array(dtype=wp.uint64),
+    wall_live: wp.array(dtype=wp.int32),
 ):
     """After the new list is built: put each stashed spring into the slot of its partner,
     from the stash of the pair's lower-id particle (the two sides' springs are equal when
-    both partners evaluate the pair; with the lower-id walk only that side's is kept up to date)."""
+    both partners evaluate the pair; with the lower-id walk only that side's is kept up to date).
+    Every slot and wall becomes live: the storage order changed, and wall_contact_force is not
+    permuted."""
     i = wp.tid()
     pid_i = particle_id[i]
+    pair_live[i] = ~wp.uint64(0)
+    wall_live[i] = -1
     for s in range(nbr_count[i]):
         j = nbr_index[s, i]
         pid_j = particle_id[j]
@@ -313,7 +319,17 @@ def remap_history(state, contacts):
     return record(
         remap_pair_history,
         state.particle_count,
-        [state.particle_id, c.nbr_count, c.nbr_index, c.stash_count, c.stash_partner, c.stash_spring, c.pair_spring],
+        [
+            state.particle_id,
+            c.nbr_count,
+            c.nbr_index,
+            c.stash_count,
+            c.stash_partner,
+            c.stash_spring,
+            c.pair_spring,
+            c.pair_live,
+            c.wall_live,
+        ],
         state.device,
     )
 

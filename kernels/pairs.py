@@ -58,6 +58,9 @@ def own_slots(side: wp.uint64, count: int):
     return mine
 
 
+# every bit of a pair_live mask (`Contacts`): all slots may hold a spring
+ALL_LIVE_64 = 2**64 - 1
+
 # the lower-id walk: the record a pair's lower-id particle leaves for its partner: the force on
 # itself [N] (0-2), n x ft [N] (3-5), the overlap [m] (6); 32 bytes, one sector to gather
 vec8f = wp.types.vector(length=8, dtype=wp.float32)

@@ -27,7 +27,7 @@ import warp as wp
 
 from .pairs import add_pair_both_sides, add_pair_lower_side, nth_set_bit, own_slots, pair_touches, pop_lowest_bit, vec8f
 from .types import ContactRecord, PairMaterial, radius_t, record, vec_v
-from .walls import add_wall_forces
+from .walls import ALL_WALLS_LIVE, add_wall_forces
 
 wp.set_module_options({"enable_backward": False})
 
@@ -127,7 +127,7 @@ def particle_forces_two_pass(
                 fsum,
                 tsum,
             )
-    fsum, tsum = add_wall_forces(
+    fsum, tsum, _live = add_wall_forces(
         i,
         pid_i,
         xi,
@@ -146,6 +146,7 @@ def particle_forces_two_pass(
         material,
         wall_spring,
         wall_contact_force,
+        ALL_WALLS_LIVE,
         flags,
         rec,
         fsum,
@@ -181,6 +182,8 @@ def particle_forces_balanced(
     # state in/out
     pair_spring: wp.array2d(dtype=wp.vec3),
     wall_spring: wp.array2d(dtype=wp.vec3),
+    pair_live: wp.array(dtype=wp.uint64),
+    wall_live: wp.array(dtype=wp.int32),
     # state out
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
@@ -192,7 +195,10 @@ def particle_forces_balanced(
     block's touching slots, in particle and slot order, are dealt out to its threads
     BALANCE_BLOCK at a time; each particle sums its own contacts' results in slot order. Then
     the analytic walls, as in `particle_forces_two_pass`. Launched over n rounded up to whole
-    blocks: the threads past n take part in the block's tile operations only."""
+    blocks: the threads past n take part in the block's tile operations only. Springs and wall
+    forces are cleared only where pair_live / wall_live say they may be non-zero (writing the
+    zeros of every open slot and wall costs more than the masks), and the masks become the
+    slots and walls touching now."""
     i = wp.tid()
     lane = i % BALANCE_BLOCK
     first = i - lane
@@ -210,8 +216,15 @@ def particle_forces_balanced(
                     lo = lo | (wp.uint32(1) << wp.uint32(q))
                 else:
                     hi = hi | (wp.uint32(1) << wp.uint32(q - 32))
-            else:
+        live = pair_live[i]
+        now = wp.uint64(lo) | (wp.uint64(hi) << wp.uint64(32))
+        stale = live & ~now
+        for _s in range(wp.bit_count(stale)):
+            q, stale = pop_lowest_bit(stale)
+            if q < count:
                 pair_spring[q, i] = wp.vec3(0.0)
+        if live != now:
+            pair_live[i] = now
     t = wp.bit_count(lo) + wp.bit_count(hi)
     t_tile = wp.tile(t)
     off_tile = wp.tile_scan_exclusive(t_tile)
@@ -268,7 +281,8 @@ def particle_forces_balanced(
         return
     xi = x[i]
     ri = wp.float64(radius[i])
-    fsum, tsum = add_wall_forces(
+    wlive = wall_live[i]
+    fsum, tsum, wnow = add_wall_forces(
         i,
         particle_id[i],
         xi,
@@ -287,11 +301,14 @@ def particle_forces_balanced(
         material,
         wall_spring,
         wall_contact_force,
+        wlive,
         flags,
         rec,
         fsum,
         tsum,
     )
+    if wlive != wnow:
+        wall_live[i] = wnow
     f[i] = fsum
     torque[i] = tsum
 
@@ -376,7 +393,7 @@ def particle_forces_once(
             fsum,
             tsum,
         )
-    fsum, tsum = add_wall_forces(
+    fsum, tsum, _live = add_wall_forces(
         i,
         pid_i,
         xi,
@@ -395,6 +412,7 @@ def particle_forces_once(
         material,
         wall_spring,
         wall_contact_force,
+        ALL_WALLS_LIVE,
         flags,
         rec,
         fsum,
@@ -480,6 +498,7 @@ def particle_forces(model, state, control, contacts, rec: ContactRecord, walk: W
     tail = [c.pair_spring, c.wall_spring, st.particle_f, st.particle_t, c.wall_contact_force, st.flags, rec]
     n = st.particle_count
     if walk is Walk.BALANCED and n > 0:
+        tail = [c.pair_spring, c.wall_spring, c.pair_live, c.wall_live] + tail[2:]
         return wp.launch(
             particle_forces_balanced,
             dim=-(-n // BALANCE_BLOCK) * BALANCE_BLOCK,

@@ -9,6 +9,11 @@ from .types import ContactKind, ContactRecord, Flag, PairMaterial, WallKind, rad
 
 wp.set_module_options({"enable_backward": False})
 
+# The bits of a walk's wall mask (`add_wall_forces`): bit wl for the walls below
+# WALL_MASK_BITS; a caller that keeps no mask passes every bit.
+WALL_MASK_BITS = wp.constant(31)
+ALL_WALLS_LIVE = wp.constant(-1)
+
 
 @wp.func
 def wall_gap(kind: int, point: wp.vec3d, axis: wp.vec3d, wall_radius: wp.float64, xi: wp.vec3d):
@@ -91,14 +96,18 @@ def add_wall_forces(
     material: wp.array(dtype=wp.int32),
     wall_spring: wp.array2d(dtype=wp.vec3),
     wall_contact_force: wp.array2d(dtype=wp.vec3),
+    live: int,
     flags: wp.array(dtype=wp.int32),
     rec: ContactRecord,
     fsum: wp.vec3,
     tsum: wp.vec3,
 ):
     """fsum, tsum plus the force [N] and torque [N m] of every analytic wall particle i
-    touches; updates its wall springs and leaves each wall's force in wall_contact_force[wl, i]
-    (zero where it does not touch: `sum_wall_forces` reads it)."""
+    touches, and the mask of the walls it touches now; updates its wall springs and leaves each
+    wall's force in wall_contact_force[wl, i]. A wall it does not touch gets a zero spring and
+    force (`sum_wall_forces` reads them) where `live` has its bit: the walls whose spring or
+    force may be non-zero (ALL_WALLS_LIVE when the caller keeps no mask; walls from
+    WALL_MASK_BITS on are always cleared)."""
     nm = pairs.n_materials
     vi = wp.vec3(v[i])
     wi = wp.vec3(w[i])
@@ -107,10 +116,13 @@ def add_wall_forces(
     mi = float(0.0)
     if im > 0.0:
         mi = 1.0 / im
+    now = int(0)
     for wl in range(wall_kind.shape[0]):
         gap, n = wall_gap(wall_kind[wl], wall_point[wl], wall_axis[wl], wall_radius[wl], xi)
         delta = float(ri - gap)  # in float64: the gap is ~r, the overlap ~1e-5 r
         if delta > 0.0 and im > 0.0:
+            if wl < WALL_MASK_BITS:
+                now = now | (1 << wl)
             if delta > max_overlap_fraction * 2.0 * r:
                 flags[Flag.WALL_OVERLAP] = 1
             k = material[i] * nm + wall_material[wl]
@@ -134,10 +146,10 @@ def add_wall_forces(
             tsum = tsum + tq
             if rec.enabled != 0:
                 record_contact(rec, ContactKind.WALL, pid_i, wl, force, wp.vec3d(n) * wall_lever(ri, gap), flags)
-        else:
+        elif wl >= WALL_MASK_BITS or ((live >> wl) & 1) != 0:
             wall_spring[wl, i] = wp.vec3(0.0)
             wall_contact_force[wl, i] = wp.vec3(0.0)
-    return fsum, tsum
+    return fsum, tsum, now
 
 
 @wp.kernel

@@ -67,3 +67,37 @@ def test_balanced_walk_with_more_than_32_contacts_on_a_bead(device, balanced):
     _compare(walked, two_pass, device, 300, k_max=61)
     assert int(walked.contacts.nbr_count.numpy().max()) > 32
     assert len(walked.get_state()["pair_ids"]) > 32
+
+
+def _open_history(sim):
+    """The springs of the slots in use, the wall springs and the wall forces (storage order)."""
+    c = sim.contacts
+    cnt = c.nbr_count.numpy()
+    used = np.arange(c.pair_spring.shape[0])[:, None] < cnt[None, :]
+    return c.pair_spring.numpy()[used], c.wall_spring.numpy(), c.wall_contact_force.numpy()
+
+
+def test_balanced_walk_clears_the_history_that_stopped_touching(device, balanced):
+    """The balanced walk clears a spring or a wall force only where its live masks say it may be
+    non-zero: over many steps, with rebuilds, contacts opening and closing and beads leaving
+    walls, the whole history (every slot in use, every wall) is bitwise the two-pass walk's,
+    which clears every open slot and wall each step. CPU only (the bitwise comparison)."""
+    if device != "cpu":
+        pytest.skip("bitwise only on the CPU; on CUDA test_balanced_walk_is_the_two_pass_walk compares one step")
+    two_pass = beads_on_turntable(device, max_neighbors=MASK_SLOTS + 1)
+    walked = beads_on_turntable(device)
+    assert walked.walk is Walk.BALANCED and two_pass.walk is Walk.TWO_PASS
+    opened = 0
+    before = None
+    for _ in range(15):
+        for sim in (walked, two_pass):
+            sim.run(100)
+        for a, b in zip(_open_history(walked), _open_history(two_pass)):
+            np.testing.assert_array_equal(a, b)
+        live = {tuple(p) for p in walked.get_state()["pair_ids"]}
+        if before is not None:
+            opened += len(before - live)
+        before = live
+    assert opened > 10  # pairs did open, so their springs were cleared
+    assert walked.rebuilds == two_pass.rebuilds > 1
+    assert np.abs(_open_history(walked)[2]).max() > 0  # beads on the walls

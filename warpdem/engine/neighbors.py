@@ -8,6 +8,7 @@ import numpy as np
 import warp as wp
 
 from warpdem.kernels import mesh_candidates, neighbors
+from warpdem.kernels.pairs import ALL_LIVE_64
 from warpdem.kernels.types import CellGrid
 
 # the most cells of the dense grid; a larger domain gets larger cells
@@ -118,8 +119,11 @@ class NeighborSearch:
 
     def refresh_derived(self):
         """The arrays derived from the lists, after they were written from outside (an exact
-        state): the near-mesh flags, the lower-id walk's mirror slots and an empty record box."""
+        state): the near-mesh flags, the lower-id walk's mirror slots and an empty record box,
+        and every slot and wall live."""
         c = self.contacts
+        c.pair_live.fill_(ALL_LIVE_64)
+        c.wall_live.fill_(-1)
         if self.model.mesh_count:
             c.near_flag.zero_()
             _launch(self._mark_near)

@@ -14,7 +14,7 @@ from warpdem.kernels.types import Flag
 PARTICLE_FIELDS = ("particle_x", "particle_v", "particle_w", "particle_f", "particle_t", "particle_f_ext")
 
 # Contacts arrays derived from the lists or rewritten within every step: not part of an exact state
-_DERIVED = ("pair_side", "pair_mirror", "pair_recv", "pair_out")
+_DERIVED = ("pair_side", "pair_mirror", "pair_recv", "pair_out", "pair_live", "wall_live")
 
 # exact-state keys of the layout in which the Model held the storage-order particle arrays and
 # the runtime parameters, and the Simulation the rebuild bookkeeping: their keys now

@@ -15,7 +15,7 @@ from warpdem.engine.model import Model
 from warpdem.errors import ConfigError
 from warpdem.kernels import mesh_contacts
 from warpdem.kernels.mesh_contacts import MESH_LANES
-from warpdem.kernels.pairs import vec8f
+from warpdem.kernels.pairs import ALL_LIVE_64, vec8f
 from warpdem.kernels.types import FLAG_COUNT, PairMaterial, radius_t, vec_v
 
 # the numpy dtypes of the device storage of velocities and spins (per component) and radii
@@ -150,6 +150,9 @@ class Contacts:
     particle i against mesh features (flat face, sharp edge or corner), keyed by feature id;
     wall_spring[w, i] against analytic wall w. wall_contact_force[w, i] is the force [N] of
     wall w on particle i at the last force evaluation (zero where they do not touch).
+    pair_live[i] has the bits of particle i's slots whose spring may be non-zero, wall_live[i]
+    those of the walls whose spring or force may be: the balanced walk clears only those that
+    stopped touching; a rebuild, or a state written from outside, sets every bit.
     x_at_build and vertex_at_build are the positions [m] of the last rebuild."""
 
     def __init__(self, model: Model, config, lower_side: bool):
@@ -162,6 +165,8 @@ class Contacts:
         self.nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
+        self.pair_live = wp.full(n, ALL_LIVE_64, dtype=wp.uint64, device=dev)
+        self.wall_live = wp.full(n, -1, dtype=wp.int32, device=dev)
         Mo, no = (M, n) if self.lower_side else (1, 1)
         self.pair_side = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
