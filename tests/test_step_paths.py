@@ -4,7 +4,7 @@ CUDA) against the two-pass walk, on beads resting on a turning mesh (every force
 contributes)."""
 
 import numpy as np
-from util import beads_on_turntable, paths_agree
+from util import beads_on_turntable, one_material, paths_agree
 
 import warpdem as wd
 from warpdem.kernels import mesh_contacts
@@ -27,6 +27,35 @@ def test_fused_half_kicks_equal_single_steps(device):
     np.testing.assert_array_equal(fused.forces(), single.forces())
     # the torque on the disc is a float64 atomic sum: its order may differ on CUDA
     np.testing.assert_allclose(fused.mesh_force_torque(0)[1], single.mesh_force_torque(0)[1], rtol=1e-12, atol=0)
+
+
+def test_fixed_beads_after_a_state_restored_in_another_storage_order(device):
+    # Free beads resting on a floor of fixed beads (inv_mass 0: the integrator leaves them
+    # where they are). With alternate_sort every rebuild reverses the storage order, so after
+    # three forced rebuilds the exact state is in the reverse of a new simulation's order;
+    # restored there, the run goes on bitwise as the original (every array that a walk
+    # gathers by storage index follows the restored order, the fixed beads' too).
+    R = 1e-3
+    mats, p, _ = one_material(10e6, 0.3, 2500.0, 0.5, 0.5)
+    b = wd.ModelBuilder(mats)
+    for ix in range(4):
+        for iy in range(4):
+            b.add_particle((2 * R * ix, 2 * R * iy, R), R, p, fixed=True)
+            b.add_particle((2 * R * ix + 0.4 * R, 2 * R * iy + 0.3 * R, 2.935 * R), R, p)  # 1e-3 R overlap
+    model = b.finalize(device)
+    cfg = wd.SimulationConfig(alternate_sort=True, force_rebuild_every=7)
+    dt = 0.1 * wd.rayleigh_time(R, 2500.0, 10e6, 0.3)
+    first = wd.Simulation(model, dt=dt, config=cfg)
+    first.run(25)
+    assert first.rebuilds == 4  # the construction's and three forced ones: the reverse order
+    saved = first.exact_state()
+    second = wd.Simulation(model, dt=dt, config=cfg)
+    second.restore_exact_state(saved)
+    first.run(30)
+    second.run(30)
+    assert first.diagnostics()["contacts_particle"] >= 16
+    np.testing.assert_array_equal(second.positions(), first.positions())
+    np.testing.assert_array_equal(second.forces(), first.forces())
 
 
 def test_device_walk_agrees_with_the_two_pass_walk(device):
