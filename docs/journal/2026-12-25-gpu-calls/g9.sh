@@ -1,0 +1,41 @@
+# One call (about 2-3 minutes) after the two parts of warp: the packed-xr variant against the head,
+# same card and packings, bitwise the head on the CPU:
+#   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-acfb20e.patch): the contact
+#     walks gather each partner's position and radius from one aligned 32-byte record
+#     (State.particle_xr, written by the drift and the rebuild) instead of a 24-byte position and an
+#     8-byte radius from two arrays.
+# The CUDA tests of the variant, then 350k beads twice each (head, xr, head, xr: the call's drift
+# shows), 1M once each. Packings cached in /tmp/pk (a warm machine keeps them for the study calls).
+# Tree: git archive packed-xr kernels warpdem bench scenarios tests pyproject.toml README.md.
+# Carry .devwarp/xr, .devwarp/cpu_reference.npz, .devwarp/warp-env, .devwarp/wheels/run,
+# .devwarp/scripts (and part-ab on call 2).
+#   source .devwarp/warp-env [part-ab] && DEADLINE=200 bash .devwarp/scripts/g9.sh
+# (DEV=cpu BIG=10000 HUGE=10000 OUT=/tmp/g9 runs its plumbing here on the CPU)
+set -u
+export PYTHONUNBUFFERED=1
+L=/tmp/logs9; mkdir -p $L
+end=$(( $(date +%s) + ${DEADLINE:-200} ))
+left() { echo $(( end - $(date +%s) )); }
+cap() { l=$(( $(left) - 10 )); [ $l -lt $1 ] && echo $l || echo $1; }
+pack() { tar -czf $OUT/g9.tgz -C $L . ; }
+nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee $L/gpu.txt
+git log -1 --format='commit %H' 2>/dev/null | tee -a $L/gpu.txt
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .devwarp/wheels/run/*.whl 2>&1 | tail -1
+(cd .devwarp/xr && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+  timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_xr.log 2>&1)
+echo "xr tests: $(tail -1 $L/pytest_xr.log)"; pack
+bench() {  # bench TAG TREE BEADS
+  tag=$1; tree=$2; beads=$3
+  [ $(left) -lt 30 ] && { echo "skip $tag $beads: time"; return; }
+  B="--device ${DEV:-cuda:0} --beads $beads --skip 1000 --steps 3000 --split-reps 20 --cache /tmp/pk --mesh-stream on"
+  (cd $tree && PYTHONPATH=$PWD:${PYTHONPATH:-} timeout $(cap 120) python3 bench/stirring.py $B --json $L/${tag}_$beads.json > $L/${tag}_$beads.log 2>&1)
+  echo "$tag $beads: $(grep 'particle-steps/s, ' $L/${tag}_$beads.log | tail -1)"; pack
+}
+for round in "" 2; do
+  bench head$round . ${BIG:-350000}
+  bench xr$round .devwarp/xr ${BIG:-350000}
+done
+bench head . ${HUGE:-1000000}
+bench xr .devwarp/xr ${HUGE:-1000000}
+echo "left $(left) s" | tee -a $L/gpu.txt
+pack
