@@ -6,6 +6,7 @@ from typing import Any
 import warp as wp
 
 from .types import CellGrid, Flag, radius_t, record
+from .walls import ALL_WALLS_LIVE
 
 wp.set_module_options({"enable_backward": False})
 
@@ -193,7 +194,7 @@ def remap_pair_history(
     i = wp.tid()
     pid_i = particle_id[i]
     pair_live[i] = ~wp.uint64(0)
-    wall_live[i] = -1
+    wall_live[i] = ALL_WALLS_LIVE
     for s in range(nbr_count[i]):
         j = nbr_index[s, i]
         pid_j = particle_id[j]

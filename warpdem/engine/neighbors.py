@@ -10,6 +10,7 @@ import warp as wp
 from warpdem.kernels import mesh_candidates, neighbors
 from warpdem.kernels.pairs import ALL_LIVE_64
 from warpdem.kernels.types import CellGrid
+from warpdem.kernels.walls import ALL_WALLS_LIVE
 
 # the most cells of the dense grid; a larger domain gets larger cells
 MAX_CELLS = 1 << 23
@@ -123,7 +124,7 @@ class NeighborSearch:
         and every slot and wall live."""
         c = self.contacts
         c.pair_live.fill_(ALL_LIVE_64)
-        c.wall_live.fill_(-1)
+        c.wall_live.fill_(ALL_WALLS_LIVE)
         if self.model.mesh_count:
             c.near_flag.zero_()
             _launch(self._mark_near)

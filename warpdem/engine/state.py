@@ -17,6 +17,7 @@ from warpdem.kernels import mesh_contacts
 from warpdem.kernels.mesh_contacts import MESH_LANES
 from warpdem.kernels.pairs import ALL_LIVE_64, vec8f
 from warpdem.kernels.types import FLAG_COUNT, PairMaterial, radius_t, vec_v
+from warpdem.kernels.walls import ALL_WALLS_LIVE
 
 # the numpy dtypes of the device storage of velocities and spins (per component) and radii
 VELOCITY_DTYPE = np.dtype(wp.dtype_to_numpy(vec_v._wp_scalar_type_))
@@ -166,7 +167,7 @@ class Contacts:
         self.nbr_index = wp.zeros((M, n), dtype=wp.int32, device=dev)
         self.pair_spring = wp.zeros((M, n), dtype=wp.vec3, device=dev)
         self.pair_live = wp.full(n, ALL_LIVE_64, dtype=wp.uint64, device=dev)
-        self.wall_live = wp.full(n, -1, dtype=wp.int32, device=dev)
+        self.wall_live = wp.full(n, ALL_WALLS_LIVE, dtype=wp.int32, device=dev)
         Mo, no = (M, n) if self.lower_side else (1, 1)
         self.pair_side = wp.zeros(no, dtype=wp.uint64, device=dev)
         self.pair_mirror = wp.zeros((Mo, no), dtype=wp.int32, device=dev)
