@@ -1,6 +1,6 @@
 # One call (about 2-3 minutes) after the two parts of warp: the packed-xr variant against the head,
 # same card and packings, bitwise the head on the CPU:
-#   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-acfb20e.patch): the contact
+#   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-bce5459.patch): the contact
 #     walks gather each partner's position and radius from one aligned 32-byte record
 #     (State.particle_xr, written by the drift and the rebuild) instead of a 24-byte position and an
 #     8-byte radius from two arrays.
