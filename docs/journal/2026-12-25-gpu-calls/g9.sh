@@ -1,15 +1,18 @@
-# One call (about 2-3 minutes) after the two parts of warp: the packed-xr variant against the head,
-# same card and packings, bitwise the head on the CPU:
+# One call (about 4-5 minutes) after the two parts of warp: two variants against the head, same
+# card and packings, each bitwise the head on the CPU:
 #   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-bce5459.patch): the contact
 #     walks gather each partner's position and radius from one aligned 32-byte record
 #     (State.particle_xr, written by the drift and the rebuild) instead of a 24-byte position and an
-#     8-byte radius from two arrays.
-# The CUDA tests of the variant, then 350k beads twice each (head, xr, head, xr: the call's drift
+#     8-byte radius from two arrays;
+#   .devwarp/info = packed-info, on packed-xr (packed-info-on-packed-xr.patch): the pair law also
+#     reads the partner's persistent id, material and inverse mass from one 16-byte record
+#     (State.particle_info) instead of three arrays.
+# The CUDA tests of both, then 350k beads twice each (head, xr, info, twice: the call's drift
 # shows), 1M once each. Packings cached in /tmp/pk (a warm machine keeps them for the study calls).
-# Tree: git archive packed-xr kernels warpdem bench scenarios tests pyproject.toml README.md.
-# Carry .devwarp/xr, .devwarp/cpu_reference.npz, .devwarp/warp-env, .devwarp/wheels/run,
-# .devwarp/scripts (and part-ab on call 2).
-#   source .devwarp/warp-env [part-ab] && DEADLINE=200 bash .devwarp/scripts/g9.sh
+# Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
+# Carry .devwarp/xr, .devwarp/info, .devwarp/cpu_reference.npz, .devwarp/warp-env,
+# .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
+#   source .devwarp/warp-env [part-ab] && DEADLINE=300 bash .devwarp/scripts/g9.sh
 # (DEV=cpu BIG=10000 HUGE=10000 OUT=/tmp/g9 runs its plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
@@ -21,9 +24,13 @@ pack() { tar -czf $OUT/g9.tgz -C $L . ; }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee $L/gpu.txt
 git log -1 --format='commit %H' 2>/dev/null | tee -a $L/gpu.txt
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .devwarp/wheels/run/*.whl 2>&1 | tail -1
-(cd .devwarp/xr && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
-  timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_xr.log 2>&1)
-echo "xr tests: $(tail -1 $L/pytest_xr.log)"; pack
+parity() {  # parity TAG TREE
+  (cd $2 && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+    timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_$1.log 2>&1)
+  echo "$1 tests: $(tail -1 $L/pytest_$1.log)"; pack
+}
+parity xr .devwarp/xr
+parity info .devwarp/info
 bench() {  # bench TAG TREE BEADS
   tag=$1; tree=$2; beads=$3
   [ $(left) -lt 30 ] && { echo "skip $tag $beads: time"; return; }
@@ -34,8 +41,10 @@ bench() {  # bench TAG TREE BEADS
 for round in "" 2; do
   bench head$round . ${BIG:-350000}
   bench xr$round .devwarp/xr ${BIG:-350000}
+  bench info$round .devwarp/info ${BIG:-350000}
 done
 bench head . ${HUGE:-1000000}
 bench xr .devwarp/xr ${HUGE:-1000000}
+bench info .devwarp/info ${HUGE:-1000000}
 echo "left $(left) s" | tee -a $L/gpu.txt
 pack
