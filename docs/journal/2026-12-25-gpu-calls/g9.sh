@@ -1,4 +1,4 @@
-# One call (about 4-5 minutes) after the two parts of warp: two variants against the head, same
+# One call (about 6-7 minutes) after the two parts of warp: three variants against the head, same
 # card and packings, each bitwise the head on the CPU:
 #   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-bce5459.patch): the contact
 #     walks gather each partner's position and radius from one aligned 32-byte record
@@ -6,13 +6,18 @@
 #     8-byte radius from two arrays;
 #   .devwarp/info = packed-info, on packed-xr (packed-info-on-packed-xr.patch): the pair law also
 #     reads the partner's persistent id, material and inverse mass from one 16-byte record
-#     (State.particle_info) instead of three arrays.
-# The CUDA tests of both, then 350k beads twice each (head, xr, info, twice: the call's drift
-# shows), 1M once each. Packings cached in /tmp/pk (a warm machine keeps them for the study calls).
+#     (State.particle_info) instead of three arrays;
+#   .devwarp/blower = balanced-lower (balanced-lower-554277c.patch): each pair evaluated once, by its
+#     lower-id side, the block's lower-id contacts dealt out to its threads, the force left in the
+#     partner's slot for add_mirrored_pair_forces (the CPU's lower-id walk, dealt as the balanced
+#     walk deals; bitwise the CPU's walk on the CPU's fibers).
+# The CUDA tests of the three, then 350k beads twice each (head, blower, xr, info, twice: the
+# call's drift shows), 1M once each (head, blower, xr, info: what the deadline leaves). Packings
+# cached in /tmp/pk (a warm machine keeps them for the study calls).
 # Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
-# Carry .devwarp/xr, .devwarp/info, .devwarp/cpu_reference.npz, .devwarp/warp-env,
+# Carry .devwarp/xr, .devwarp/info, .devwarp/blower, .devwarp/cpu_reference.npz, .devwarp/warp-env,
 # .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
-#   source .devwarp/warp-env [part-ab] && DEADLINE=300 bash .devwarp/scripts/g9.sh
+#   source .devwarp/warp-env [part-ab] && DEADLINE=420 bash .devwarp/scripts/g9.sh
 # (DEV=cpu BIG=10000 HUGE=10000 OUT=/tmp/g9 runs its plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
@@ -29,6 +34,7 @@ parity() {  # parity TAG TREE
     timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_$1.log 2>&1)
   echo "$1 tests: $(tail -1 $L/pytest_$1.log)"; pack
 }
+parity blower .devwarp/blower
 parity xr .devwarp/xr
 parity info .devwarp/info
 bench() {  # bench TAG TREE BEADS
@@ -40,10 +46,12 @@ bench() {  # bench TAG TREE BEADS
 }
 for round in "" 2; do
   bench head$round . ${BIG:-350000}
+  bench blower$round .devwarp/blower ${BIG:-350000}
   bench xr$round .devwarp/xr ${BIG:-350000}
   bench info$round .devwarp/info ${BIG:-350000}
 done
 bench head . ${HUGE:-1000000}
+bench blower .devwarp/blower ${HUGE:-1000000}
 bench xr .devwarp/xr ${HUGE:-1000000}
 bench info .devwarp/info ${HUGE:-1000000}
 echo "left $(left) s" | tee -a $L/gpu.txt
