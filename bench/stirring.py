@@ -160,19 +160,21 @@ def kernel_split(sim, reps):
     return out
 
 
-def bytes_per_bead_step(sim):
-    """Bytes a step must move per bead: every per-bead array each kernel reads or writes once,
-    plus the neighbour slots in use (index + spring read and written), the wall springs and the
-    per-bead wall forces (written); neighbours'
-    positions and velocities are assumed to come from cache."""
+def bytes_per_bead_step(sim, diagnostics):
+    """Bytes a step must move per bead on the CUDA walk: every per-bead array each kernel reads
+    or writes once (float64 positions, velocities, spins and radii), the neighbour index of every
+    slot in use, the spring of every touching slot and the spring and force of every touching
+    wall (read and written: the others stay zero and are not rewritten), and the walk's live
+    masks; the neighbours' data is assumed to come from cache. `diagnostics`: the simulation's."""
+    n = sim.model.particle_count
     nbr = float(sim.contacts.nbr_count.numpy().mean())
-    walls = sim.model.wall_count
+    touching = 2.0 * diagnostics["contacts_particle"] / n
+    walls = diagnostics["contacts_wall"] / n
     # one pass of integrate_end_begin: inv m, inv I; f t f_ext; near flag; x v w in + out; x_at_build
-    integrate = (4 + 4) + 3 * 12 + 4 + (24 + 12 + 12) * 2 + 24
-    pforces = (
-        4 * 4 + 24 + 12 + 12 + 4 + walls * (24 + 12) + 12 + 12
-    )  # radius mat id inv m; x v w; count; wall springs, wall forces; f t
-    pairs = nbr * (4 + 24)  # neighbour index; spring in + out
+    integrate = (4 + 4) + 3 * 12 + 4 + (24 + 24 + 24) * 2 + 24
+    # radius mat id inv m; x v w; count; pair and wall masks; f t
+    pforces = (8 + 4 + 4 + 4) + (24 + 24 + 24) + 4 + (8 + 4) + 12 + 12
+    pairs = nbr * 4 + touching * (12 + 12) + walls * (12 + 12 + 12)  # index; spring in + out; wall spring in + out, force
     return integrate + pforces + pairs, nbr
 
 
@@ -229,7 +231,7 @@ def time_stirring(run, how, skin, args, dev):
     dg = sim.diagnostics()
     drag = 4 * abs(sim.mesh_force_torque(0)[1][2]) / run.cfg.stirrer.length  # [N], before the split's extra launches
     split = kernel_split(sim, args.split_reps)
-    bpb, nbr = bytes_per_bead_step(sim)
+    bpb, nbr = bytes_per_bead_step(sim, dg)
     ps = n_real * steps / el
     rb = 1000 * (sim.rebuilds - r0) / steps
     print(
