@@ -69,6 +69,35 @@ def test_balanced_walk_with_more_than_32_contacts_on_a_bead(device, balanced):
     assert len(walked.get_state()["pair_ids"]) > 32
 
 
+def test_balanced_walk_clears_the_upper_word_of_its_masks(device, balanced):
+    # The crowded bead's slots from 32 on sit in the upper word of the live mask: pressed on
+    # (every contact closed), then pulled off by a force outwards for 150 steps (about 30 um,
+    # no rebuild: the skin is 1.2 mm), its contacts open, and the springs of the open slots in
+    # both words are zero as the two-pass walk's, bitwise. CPU only (the bitwise comparison).
+    if device != "cpu":
+        pytest.skip("bitwise only on the CPU")
+    box = ((-0.01,) * 3, (0.01,) * 3)
+    two_pass = _crowded(device, max_neighbors=MASK_SLOTS + 1, domain=box)
+    walked = _crowded(device, max_neighbors=MASK_SLOTS, domain=box)
+    for sim in (walked, two_pass):
+        sim.run(200)
+    big = int(np.argmax(walked.contacts.nbr_count.numpy()))
+    upper = np.abs(walked.contacts.pair_spring.numpy()[32:, big]).sum(axis=1) > 0
+    assert upper.sum() > 10  # touching slots in the upper word
+    rebuilds = walked.rebuilds
+    x = walked.positions()
+    out = x - x[0]
+    out[0] = 0.0
+    out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
+    for sim in (walked, two_pass):
+        sim.set_external_forces(2e-4 * out)  # [N], outwards
+        sim.run(150)
+    assert walked.rebuilds == rebuilds  # the lists and slots stayed: only the masks clear
+    assert len(two_pass.get_state()["pair_ids"]) == 0  # every contact opened
+    for a, b in zip(_open_history(walked), _open_history(two_pass)):
+        np.testing.assert_array_equal(a, b)
+
+
 def _open_history(sim):
     """The springs of the slots in use, the wall springs and the wall forces (storage order)."""
     c = sim.contacts
