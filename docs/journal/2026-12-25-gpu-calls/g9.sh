@@ -1,13 +1,13 @@
 # One call (about 6-7 minutes) after the two parts of warp: three variants against the head, same
 # card and packings, each bitwise the head on the CPU:
-#   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-bce5459.patch): the contact
+#   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-c5113d5.patch): the contact
 #     walks gather each partner's position and radius from one aligned 32-byte record
 #     (State.particle_xr, written by the drift and the rebuild) instead of a 24-byte position and an
 #     8-byte radius from two arrays;
 #   .devwarp/info = packed-info, on packed-xr (packed-info-on-packed-xr.patch): the pair law also
 #     reads the partner's persistent id, material and inverse mass from one 16-byte record
 #     (State.particle_info) instead of three arrays;
-#   .devwarp/blower = balanced-lower (balanced-lower-554277c.patch): each pair evaluated once, by its
+#   .devwarp/blower = balanced-lower (balanced-lower-c5113d5.patch): each pair evaluated once, by its
 #     lower-id side, the block's lower-id contacts dealt out to its threads, the force left in the
 #     partner's slot for add_mirrored_pair_forces (the CPU's lower-id walk, dealt as the balanced
 #     walk deals; bitwise the CPU's walk on the CPU's fibers).
