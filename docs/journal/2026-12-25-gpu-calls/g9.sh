@@ -1,4 +1,4 @@
-# One call (about 6-7 minutes) after the two parts of warp: three variants against the head, same
+# One call (about 8 minutes) after the two parts of warp: four variants against the head, same
 # card and packings, each bitwise the head on the CPU:
 #   .devwarp/xr = packed-xr (docs/journal/2026-12-25-gpu-calls/packed-xr-c5113d5.patch): the contact
 #     walks gather each partner's position and radius from one aligned 32-byte record
@@ -10,14 +10,15 @@
 #   .devwarp/blower = balanced-lower (balanced-lower-c5113d5.patch): each pair evaluated once, by its
 #     lower-id side, the block's lower-id contacts dealt out to its threads, the force left in the
 #     partner's slot for add_mirrored_pair_forces (the CPU's lower-id walk, dealt as the balanced
-#     walk deals; bitwise the CPU's walk on the CPU's fibers).
-# The CUDA tests of the three, then 350k beads twice each (head, blower, xr, info, twice: the
-# call's drift shows), 1M once each (head, blower, xr, info: what the deadline leaves). Packings
+#     walk deals; bitwise the CPU's walk on the CPU's fibers);
+#   .devwarp/lowerxr = lower-xr: balanced-lower with packed-xr (packed-xr-on-balanced-lower.patch).
+# The CUDA tests of the four, then 350k beads twice each (head, blower, xr, info, lowerxr, twice:
+# the call's drift shows), 1M once each (head, blower, lowerxr, xr, info: what the deadline leaves). Packings
 # cached in /tmp/pk (a warm machine keeps them for the study calls).
 # Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
-# Carry .devwarp/xr, .devwarp/info, .devwarp/blower, .devwarp/cpu_reference.npz, .devwarp/warp-env,
-# .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
-#   source .devwarp/warp-env [part-ab] && DEADLINE=420 bash .devwarp/scripts/g9.sh
+# Carry .devwarp/blower, .devwarp/xr, .devwarp/info, .devwarp/lowerxr, .devwarp/cpu_reference.npz,
+# .devwarp/warp-env, .devwarp/wheels/run, .devwarp/scripts (and part-ab on call 2).
+#   source .devwarp/warp-env [part-ab] && DEADLINE=500 bash .devwarp/scripts/g9.sh
 # (DEV=cpu BIG=10000 HUGE=10000 OUT=/tmp/g9 runs its plumbing here on the CPU)
 set -u
 export PYTHONUNBUFFERED=1
@@ -37,6 +38,7 @@ parity() {  # parity TAG TREE
 parity blower .devwarp/blower
 parity xr .devwarp/xr
 parity info .devwarp/info
+parity lowerxr .devwarp/lowerxr
 bench() {  # bench TAG TREE BEADS
   tag=$1; tree=$2; beads=$3
   [ $(left) -lt 30 ] && { echo "skip $tag $beads: time"; return; }
@@ -49,9 +51,11 @@ for round in "" 2; do
   bench blower$round .devwarp/blower ${BIG:-350000}
   bench xr$round .devwarp/xr ${BIG:-350000}
   bench info$round .devwarp/info ${BIG:-350000}
+  bench lowerxr$round .devwarp/lowerxr ${BIG:-350000}
 done
 bench head . ${HUGE:-1000000}
 bench blower .devwarp/blower ${HUGE:-1000000}
+bench lowerxr .devwarp/lowerxr ${HUGE:-1000000}
 bench xr .devwarp/xr ${HUGE:-1000000}
 bench info .devwarp/info ${HUGE:-1000000}
 echo "left $(left) s" | tee -a $L/gpu.txt
