@@ -12,7 +12,7 @@
 #     partner's slot for add_mirrored_pair_forces (the CPU's lower-id walk, dealt as the balanced
 #     walk deals; bitwise the CPU's walk on the CPU's fibers);
 #   .devwarp/lowerxr = lower-xr: balanced-lower with packed-xr (packed-xr-on-balanced-lower.patch).
-# The CUDA tests of the four, then 350k beads twice each (head, blower, xr, info, lowerxr, twice:
+# The CUDA tests of the head (skip-clear as adopted) and the four, then 350k beads twice each (head, blower, xr, info, lowerxr, twice:
 # the call's drift shows), 1M once each (head, blower, lowerxr, xr, info: what the deadline leaves). Packings
 # cached in /tmp/pk (a warm machine keeps them for the study calls).
 # Trees: git archive BRANCH kernels warpdem bench scenarios tests pyproject.toml README.md.
@@ -35,6 +35,7 @@ parity() {  # parity TAG TREE
     timeout $(cap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py tests/test_step_paths.py > $L/pytest_$1.log 2>&1)
   echo "$1 tests: $(tail -1 $L/pytest_$1.log)"; pack
 }
+parity head .
 parity blower .devwarp/blower
 parity xr .devwarp/xr
 parity info .devwarp/info
