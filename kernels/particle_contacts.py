@@ -6,7 +6,8 @@ construction); the bit masks of the first two hold 64 slots (MASK_SLOTS):
 
 - `particle_forces_balanced` (CUDA): both partners evaluate each pair, in the pair's
   canonical orientation (bitwise the same force on both sides). Each thread first tests its
-  slots' overlaps (clearing the springs of open pairs), then the touching slots of the block's
+  slots' overlaps (clearing the springs of the pairs that opened since the last step: the live
+  masks of `Contacts`), then the touching slots of the block's
   BALANCE_BLOCK particles are dealt out to its threads in rounds, so that every thread runs a
   contact law in every round although the particles have different numbers of contacts; each
   particle sums its own contacts' results in slot order.
