@@ -20,6 +20,11 @@
 #   pack      the checkpoints of the study's paused points packed into $OUT/travel, 6 parts a call
 #             (alone in its call; PACK_FROM=6, 12, ... for the rest)
 #   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
+#   variants  the CUDA tests and the stirring benchmark of this tree ("head") and of each variant tree in
+#             VARIANTS ("TAG:DIR ...", e.g. git archives of variant branches in .devwarp/), same card and
+#             packings: VARIANT_ROUNDS (default 2) rounds at VARIANT_BEADS (default 350000) beads, then one
+#             at VARIANT_BIG (default 1000000), in that order until DEADLINE seconds (default 300) are
+#             spent; logs and JSON in $OUT/variants.tgz, packed after each run (DEV=cpu: its plumbing here)
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
 #   bash bench/gpu_session.sh parity bench stirdeep ensemble suite
@@ -73,6 +78,30 @@ for part in "$@"; do
       WARPDEM_TEST_DEVICE=cuda:0 timeout ${SUITE_SECONDS:-100} python3 -m pytest -q -p no:cacheprovider \
         tests/test_contact_law.py tests/test_precision.py tests/test_incline.py tests/test_packing.py tests/test_impacts.py \
         tests/test_stiffen.py tests/test_mesh_contacts.py tests/test_step_paths.py 2>&1 | tee "$OUT/pytest_cuda_suite.log" | tail -8 ;;
+    variants)
+      V=/tmp/variants; mkdir -p $V
+      vend=$(( $(date +%s) + ${DEADLINE:-300} ))
+      vcap() { l=$(( vend - $(date +%s) - 10 )); [ $l -lt $1 ] && echo $l || echo $1; }
+      vpack() { tar -czf "$OUT/variants.tgz" -C $V . ; }
+      trees="head:. ${VARIANTS:-}"
+      for tt in $trees; do
+        tag=${tt%%:*}; dir=${tt#*:}
+        (cd "$dir" && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+          timeout $(vcap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py \
+          tests/test_step_paths.py > $V/pytest_$tag.log 2>&1)
+        echo "$tag tests: $(tail -1 $V/pytest_$tag.log)"; vpack
+      done
+      vbench() {  # vbench TAG DIR BEADS ROUND
+        [ $(( vend - $(date +%s) )) -lt 30 ] && { echo "skip $1 $3: time"; return; }
+        (cd "$2" && PYTHONPATH=$PWD:${PYTHONPATH:-} timeout $(vcap 120) python3 bench/stirring.py --device ${DEV:-cuda:0} --beads $3 \
+          --skip 1000 --steps 3000 --split-reps 20 --cache /tmp/pk --mesh-stream on --json $V/$1$4_$3.json > $V/$1$4_$3.log 2>&1)
+        echo "$1$4 $3: $(grep 'particle-steps/s, ' $V/$1$4_$3.log | tail -1)"; vpack
+      }
+      for r in $(seq 1 ${VARIANT_ROUNDS:-2}); do
+        for tt in $trees; do vbench ${tt%%:*} "${tt#*:}" ${VARIANT_BEADS:-350000} $r; done
+      done
+      for tt in $trees; do vbench ${tt%%:*} "${tt#*:}" ${VARIANT_BIG:-1000000} 1; done
+      echo "variants: $(( vend - $(date +%s) )) s left of DEADLINE" ;;
     profile)
       NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
       timeout ${PROFILE_SECONDS:-150} "$NCU" --clock-control none --target-processes all \
@@ -138,6 +167,6 @@ for part in "$@"; do
         [ -f "$ck" ] && { echo "unpack: $ck is there"; continue; }
         python3 -m warpdem checkpoint unpack "$m" "$ck" || echo "unpack: $(basename "$m"): not all parts yet (carry the rest)"
       done ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite profile study pack unpack)" ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite variants profile study pack unpack)" ;;
   esac
 done
