@@ -41,7 +41,7 @@ def test_fixed_beads_after_a_state_restored_in_another_storage_order(device):
     for ix in range(4):
         for iy in range(4):
             b.add_particle((2 * R * ix, 2 * R * iy, R), R, p, fixed=True)
-            b.add_particle((2 * R * ix + 0.4 * R, 2 * R * iy + 0.3 * R, 2.935 * R), R, p)  # 1e-3 R overlap
+            b.add_particle((2 * R * ix + 0.4 * R, 2 * R * iy + 0.3 * R, 2.935 * R), R, p)  # 1.4e-3 R overlap
     model = b.finalize(device)
     cfg = wd.SimulationConfig(alternate_sort=True, force_rebuild_every=7)
     dt = 0.1 * wd.rayleigh_time(R, 2500.0, 10e6, 0.3)
