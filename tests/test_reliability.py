@@ -217,6 +217,56 @@ def test_sigterm_is_an_interrupt_with_status_and_checkpoint(tmp_path):
         assert h.attrs["status"] == "interrupted"
 
 
+# Ctrl-C arrives while the writer is between two columns of the time series (the third column's
+# dtype lookup sends it), and again while a snapshot group is half made
+_CTRL_C_MID_WRITE = """
+import os, signal, sys
+import numpy as np
+from warpdem.io import output
+from warpdem.io.output import TIMESERIES, Output
+out = Output(sys.argv[1])
+out.create({"scenario": "{}"})
+calls = []
+real = output._dtype
+def dtype_and_ctrl_c(column):
+    calls.append(column)
+    if len(calls) == 3:
+        os.kill(os.getpid(), signal.SIGINT)
+    return real(column)
+output._dtype = dtype_and_ctrl_c
+try:
+    out.write({k: list(range(5)) for k in TIMESERIES}, {"stage": "rotate"}, status="interrupted")
+except KeyboardInterrupt:
+    print("interrupted after the write", flush=True)
+real_create = output.h5py.Group.create_dataset
+def create_and_ctrl_c(self, name, **kw):
+    if name == "positions":
+        os.kill(os.getpid(), signal.SIGINT)
+    return real_create(self, name, **kw)
+output.h5py.Group.create_dataset = create_and_ctrl_c
+contacts = {k: np.zeros(2) for k in ("kind", "id_i", "id_j", "force", "branch")}
+try:
+    out.write_snapshot(0, {"step": 5}, {"positions": np.zeros((2, 3)), "radius": np.ones(2)}, contacts)
+except KeyboardInterrupt:
+    print("interrupted after the snapshot", flush=True)
+"""
+
+
+def test_ctrl_c_during_a_write_takes_effect_when_the_file_is_whole(tmp_path):
+    # Output's writes defer SIGINT to their end (warpdem.io.signals.uninterrupted): the
+    # KeyboardInterrupt comes after the call, and the file holds every column's rows, the status
+    # and the whole snapshot. In a child process: the signal goes to its own main thread.
+    path = str(tmp_path / "run.h5")
+    r = subprocess.run([sys.executable, "-c", _CTRL_C_MID_WRITE, path], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[:2] == ["interrupted after the write", "interrupted after the snapshot"]
+    with h5py.File(path, "r") as h:
+        assert h.attrs["status"] == "interrupted"
+        assert [h["timeseries"][k].shape[0] for k in TIMESERIES] == [5] * len(TIMESERIES)
+        assert set(h["snapshots/0"]) == {"positions", "radius", "contacts"}
+        assert set(h["snapshots/0/contacts"]) == {"kind", "id_i", "id_j", "force", "branch"}
+
+
 def test_resume_with_the_output_deleted_rebuilds_it_and_says_so(small_run, tmp_path, capsys):
     out = _copy_run(small_run, tmp_path)
     os.remove(out)

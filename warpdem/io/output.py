@@ -26,6 +26,7 @@ import h5py
 import numpy as np
 
 from warpdem.errors import ConfigError
+from warpdem.io.signals import uninterrupted
 
 TIMESERIES_UNITS = {
     "step": "-",
@@ -132,7 +133,8 @@ def _dtype(column: str):
 
 class Output:
     """Writer of one run's HDF5 file. Every call opens and closes the file, so a killed run
-    leaves a readable file with the rows of its last flush."""
+    leaves a readable file with the rows of its last flush; a Ctrl-C during a call takes
+    effect when it has finished (`uninterrupted`)."""
 
     def __init__(self, path: str):
         self.path = path
@@ -141,6 +143,7 @@ class Output:
     def _open(self, mode="a"):
         return h5py.File(self.path, mode, locking=False)
 
+    @uninterrupted()
     def create(self, header: dict) -> None:
         """A new file: the header attributes, an empty time series, no snapshots."""
         with self._open("w") as h:
@@ -154,6 +157,7 @@ class Output:
             h.create_group("snapshots")
         self.rows_written = 0
 
+    @uninterrupted()
     def write(self, rows: dict, attrs: dict, status: str | None = None) -> None:
         """Append the time-series rows not yet in the file (rows[k][rows_written:]), truncating
         rows the file holds beyond them, and set the root attributes (and the status)."""
@@ -178,11 +182,13 @@ class Output:
                 h.attrs["status"] = status
         self.rows_written = n
 
+    @uninterrupted()
     def set_attrs(self, attrs: dict) -> None:
         """Root attributes of the file."""
         with self._open() as h:
             h.attrs.update(attrs)
 
+    @uninterrupted()
     def write_snapshot(self, index: int, attrs: dict, arrays: dict, contacts: dict) -> None:
         """snapshots/<index>: attributes, datasets and the contacts group."""
         with self._open() as h:
