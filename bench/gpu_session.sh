@@ -4,8 +4,6 @@
 #             .devwarp/cpu_reference.npz, written here by `python tests/cpu_reference.py ...`,
 #             because the GPU machine's packed warp has no CPU backend)
 #   bench     the stirring benchmark against the naive step, 50k / 350k / 1M beads (issue 5)
-#   oldbench  the same benchmark run from $OLD_TREE (default .devwarp/old, an earlier commit's tree): the baseline, same call
-#             (OLD_BEADS: sizes, default 350000; OLD_ARGS: further stirring.py arguments, e.g. --mesh-stream on)
 #   skins     the benchmark at 350k beads for Verlet skins 0.2, 0.1, 0.05 d
 #   stirdeep  the README's stirring job on cuda:0, and the same rotation resumed from the
 #             settled bed in .devwarp/sd_resume/ (compare with the CPU resuming it)
@@ -21,7 +19,8 @@
 #             (alone in its call; PACK_FROM=6, 12, ... for the rest)
 #   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
 #   variants  the CUDA tests and the stirring benchmark of this tree ("head") and of each variant tree in
-#             VARIANTS ("TAG:DIR ...", e.g. git archives of variant branches in .devwarp/), same card and
+#             VARIANTS ("TAG:DIR ...", git archives of variant branches or of an earlier commit, the
+#             baseline, in .devwarp/; each runs its own engine from inside its folder), same card and
 #             packings: VARIANT_ROUNDS (default 2) rounds at VARIANT_BEADS (default 350000) beads, then one
 #             at VARIANT_BIG (default 1000000), in that order until DEADLINE seconds (default 300) are
 #             spent; logs and JSON in $OUT/variants.tgz, packed after each run (DEV=cpu: its plumbing here)
@@ -47,13 +46,6 @@ for part in "$@"; do
       timeout ${BENCH_SECONDS:-300} python3 bench/stirring.py --device cuda:0 --beads ${BENCH_BEADS:-50000,350000,1000000} \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring.json" --skins ${BENCH_SKINS:-0.2} \
         --mesh-stream ${BENCH_MESH_STREAM:-both} --naive .devwarp/naive_step.py 2>&1 | tee "$OUT/stirring.log" | tail -25 ;;
-    oldbench)
-      # the same benchmark from another tree (OLD_TREE, default .devwarp/old: an earlier commit's git archive, or a
-      # variant of this one), same card and packing
-      tree=${OLD_TREE:-.devwarp/old}; tag=$(basename "$tree")
-      timeout ${BENCH_SECONDS:-300} python3 "$tree/bench/stirring.py" --device cuda:0 --beads ${OLD_BEADS:-350000} \
-        --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_$tag.json" --skins ${BENCH_SKINS:-0.2} \
-        ${OLD_ARGS:-} 2>&1 | tee "$OUT/stirring_$tag.log" | tail -12 ;;
     skins)
       timeout ${SKINS_SECONDS:-150} python3 bench/stirring.py --device cuda:0 --beads 350000 --skins 0.2,0.1,0.05 \
         --steps ${BENCH_STEPS:-10000} --cache /tmp/warpdem-packings --json "$OUT/stirring_skins.json" 2>&1 | tee "$OUT/stirring_skins.log" | tail -12 ;;
@@ -167,6 +159,6 @@ for part in "$@"; do
         [ -f "$ck" ] && { echo "unpack: $ck is there"; continue; }
         python3 -m warpdem checkpoint unpack "$m" "$ck" || echo "unpack: $(basename "$m"): not all parts yet (carry the rest)"
       done ;;
-    *) echo "gpu_session.sh: unknown part $part (parity bench oldbench skins stirdeep ensemble suite variants profile study pack unpack)" ;;
+    *) echo "gpu_session.sh: unknown part $part (parity bench skins stirdeep ensemble suite variants profile study pack unpack)" ;;
   esac
 done
