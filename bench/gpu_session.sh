@@ -18,11 +18,11 @@
 #   pack      the checkpoints of the study's paused points packed into $OUT/travel, 6 parts a call
 #             (alone in its call; PACK_FROM=6, 12, ... for the rest)
 #   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
-#   variants  the CUDA tests and the stirring benchmark of this tree ("head") and of each variant tree in
+#   variants  the stirring benchmark and the CUDA tests of this tree ("head") and of each variant tree in
 #             VARIANTS ("TAG:DIR ...", git archives of variant branches or of an earlier commit, the
 #             baseline, in .devwarp/; each runs its own engine from inside its folder), same card and
-#             packings: VARIANT_ROUNDS (default 2) rounds at VARIANT_BEADS (default 350000) beads, then one
-#             at VARIANT_BIG (default 1000000), in that order until DEADLINE seconds (default 300) are
+#             packings: VARIANT_ROUNDS (default 2) rounds at VARIANT_BEADS (default 350000) beads, the
+#             tests, then one round at VARIANT_BIG (default 1000000), in that order until DEADLINE seconds (default 300) are
 #             spent; logs and JSON in $OUT/variants.tgz, packed after each run (DEV=cpu: its plumbing here)
 #   profile   Nsight Compute on the step's kernels at 350k beads (after `skins` built the packing):
 #             occupancy, registers, memory throughput and warp stall reasons, text in $OUT/ncu.txt
@@ -76,22 +76,26 @@ for part in "$@"; do
       vcap() { l=$(( vend - $(date +%s) - 10 )); [ $l -lt $1 ] && echo $l || echo $1; }
       vpack() { tar -czf "$OUT/variants.tgz" -C $V . ; }
       trees="head:. ${VARIANTS:-}"
-      for tt in $trees; do
-        tag=${tt%%:*}; dir=${tt#*:}
-        (cd "$dir" && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
-          timeout $(vcap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py \
-          tests/test_step_paths.py > $V/pytest_$tag.log 2>&1)
-        echo "$tag tests: $(tail -1 $V/pytest_$tag.log)"; vpack
-      done
       vbench() {  # vbench TAG DIR BEADS ROUND
         [ $(( vend - $(date +%s) )) -lt 30 ] && { echo "skip $1 $3: time"; return; }
         (cd "$2" && PYTHONPATH=$PWD:${PYTHONPATH:-} timeout $(vcap 120) python3 bench/stirring.py --device ${DEV:-cuda:0} --beads $3 \
           --skip 1000 --steps 3000 --split-reps 20 --cache /tmp/pk --mesh-stream on --json $V/$1$4_$3.json > $V/$1$4_$3.log 2>&1)
         echo "$1$4 $3: $(grep 'particle-steps/s, ' $V/$1$4_$3.log | tail -1)"; vpack
       }
+      vtests() {
+        for tt in $trees; do
+          tag=${tt%%:*}; dir=${tt#*:}
+          [ $(( vend - $(date +%s) )) -lt 30 ] && { echo "skip $tag tests: time"; continue; }
+          (cd "$dir" && WARPDEM_CPU_REFERENCE=$OLDPWD/.devwarp/cpu_reference.npz WARPDEM_TEST_DEVICE=${DEV:-cuda:0} PYTHONPATH=$PWD:${PYTHONPATH:-} \
+            timeout $(vcap 60) python3 -m pytest -q -p no:cacheprovider -o addopts="" tests/test_cuda.py tests/test_balanced_walk.py \
+            tests/test_step_paths.py > $V/pytest_$tag.log 2>&1)
+          echo "$tag tests: $(tail -1 $V/pytest_$tag.log)"; vpack
+        done
+      }
       for r in $(seq 1 ${VARIANT_ROUNDS:-2}); do
         for tt in $trees; do vbench ${tt%%:*} "${tt#*:}" ${VARIANT_BEADS:-350000} $r; done
       done
+      vtests
       for tt in $trees; do vbench ${tt%%:*} "${tt#*:}" ${VARIANT_BIG:-1000000} 1; done
       echo "variants: $(( vend - $(date +%s) )) s left of DEADLINE" ;;
     profile)
