@@ -13,8 +13,8 @@
 #   suite     the engine tests on cuda:0
 #   study     a study sweep (default scenarios/study/study_rain.sweep.yaml) on cuda:0 for STUDY_WALL s, resumed
 #             by the next call on the warm machine; complete points analysed and reduced into $OUT, every
-#             point's log with the calls' record in $OUT/study_logs.tgz; STUDY_DONE="results/A.h5 ..."
-#             marks points finished on earlier machines as complete (not run, not returned again)
+#             point's log with the calls' record in $OUT/study_logs.tgz; a point's reduced file in
+#             results/ (kept by `device_tree.sh slim`) marks it complete (not run, not returned again)
 #   pack      the checkpoints of the study's paused points packed into $OUT/travel, 6 parts a call
 #             (alone in its call; PACK_FROM=6, 12, ... for the rest)
 #   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
@@ -115,10 +115,15 @@ for part in "$@"; do
       # Dask and pandas for the sweep: .devwarp/wheels/sweep (bench/device_wheels.sh), carried
       python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .devwarp/wheels/sweep/*.whl 2>&1 | tail -1
       study=${STUDY:-scenarios/study/study_rain.sweep.yaml}
-      # points finished on an earlier machine (STUDY_DONE: their reduced files, e.g. results/NAME.h5)
-      # count as complete in a fresh /tmp/study, so that the sweep goes on with the next
+      # points finished on an earlier machine (their reduced files results/NAME.h5, which
+      # `device_tree.sh slim` keeps) count as complete in a fresh /tmp/study, so that the sweep
+      # goes on with the next point instead of running a finished one again
       mkdir -p /tmp/study
-      for f in ${STUDY_DONE:-}; do [ -f "/tmp/study/$(basename "$f")" ] || cp "$f" /tmp/study/; done
+      for name in $(python3 -c 'import sys; from warpdem.sweep.spec import load_sweep; print(" ".join(load_sweep(sys.argv[1], validate=False).names))' "$study"); do
+        [ -f "results/$name.h5" ] && [ ! -f "/tmp/study/$name.h5" ] || continue
+        python3 -m warpdem info "results/$name.h5" 2>/dev/null | grep -q "status: complete" \
+          && cp "results/$name.h5" /tmp/study/ && echo "study: $name complete (results/$name.h5)"
+      done
       timeout $(( ${STUDY_WALL:-420} + 60 )) python3 -m warpdem sweep "$study" -o /tmp/study --device cuda:0 \
         --max-wall ${STUDY_WALL:-420} 2>&1 | tee -a "$OUT/study.log" | tail -8
       for h5 in /tmp/study/*.h5; do
