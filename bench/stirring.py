@@ -35,6 +35,7 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from warpdem.io.provenance import provenance  # noqa: E402
 from warpdem.stirring.config import Scenario  # noqa: E402
 from warpdem.stirring.progress import configure_logging  # noqa: E402
 from warpdem.stirring.runner import Runner  # noqa: E402
@@ -334,7 +335,8 @@ def main():
                 rows[-1]["ratio_to_naive"] = rows[-1]["particle_steps_per_s"] / base if base else None
             if args.json:
                 with open(args.json, "w") as fh:
-                    data = {"device": dev.name, "warp": wp.__version__, "copy_bandwidth": bw, "rows": rows, "naive_rows": naive}
+                    data = {"device": dev.name, "warp": wp.__version__, **provenance(), "copy_bandwidth": bw, "rows": rows}
+                    data["naive_rows"] = naive
                     json.dump(dict(data, args=vars(args)), fh, indent=1)
     print(
         f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, "

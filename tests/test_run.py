@@ -19,6 +19,7 @@ from util import pausing_runner
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.io.checkpoint import read_checkpoint, write_checkpoint
 from warpdem.io.output import TIMESERIES, Output, open_output
+from warpdem.io.provenance import source_sha256
 from warpdem.stirring.config import Scenario
 from warpdem.stirring.runner import Runner, run_scenario, scenario_changes
 
@@ -50,6 +51,7 @@ def tiny_run(tmp_path_factory):
 def test_output_layout(tiny_run):
     with h5py.File(tiny_run["out"]) as h:
         assert h.attrs["status"] == "complete"
+        assert h.attrs["source_sha256"] == source_sha256()  # the code that wrote it (test_provenance.py)
         scn = json.loads(h.attrs["scenario"])
         assert scn["derived"]["dt"] == pytest.approx(h.attrs["dt"])
         for k in (

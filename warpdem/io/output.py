@@ -26,6 +26,7 @@ import h5py
 import numpy as np
 
 from warpdem.errors import ConfigError
+from warpdem.io.provenance import describe, source_text
 from warpdem.io.signals import uninterrupted
 
 TIMESERIES_UNITS = {
@@ -108,6 +109,11 @@ def _info(path: str) -> str:
             f"  warpdem {h.attrs.get('warpdem_version')}, warp {h.attrs.get('warp_version')}, device {h.attrs.get('device')}, "
             f"dt = {h.attrs.get('dt'):.4g} s",
         ]
+        source = describe(h.attrs)
+        if source:
+            lines.append(source)
+        if "resumed_with_source" in h.attrs:
+            lines.append(f"  resumed with other sources: {', '.join(json.loads(h.attrs['resumed_with_source']))}")
         if "time" in ts and len(ts["time"]):
             lines.append(
                 f"  {len(ts['time'])} time-series rows, t = {ts['time'][-1]:.4g} s, "
@@ -201,11 +207,20 @@ class Output:
             for key in ("kind", "id_i", "id_j", "force", "branch"):
                 c.create_dataset(key, data=contacts[key])
 
-    def reopen_for_resume(self, keep_snapshots: int, device: str, step: int, scenario_text: str, changes: list[str]) -> None:
+    def reopen_for_resume(
+        self, keep_snapshots: int, device: str, step: int, scenario_text: str, changes: list[str], source: dict | None = None
+    ) -> None:
         """Prepare an existing file for a resumed run: drop the snapshots from `keep_snapshots`
-        on, record a change of device and the scenario keys the resume changed; the time series
-        is rewritten from the checkpoint's rows at the next write."""
+        on, record a change of device or of source (`source`: warpdem.io.provenance's attributes)
+        and the scenario keys the resume changed; the time series is rewritten from the
+        checkpoint's rows at the next write."""
         with self._open() as h:
+            if source and h.attrs.get("source_sha256") != source["source_sha256"]:  # each part's code
+                parts = json.loads(h.attrs.get("resumed_with_source", "[]"))
+                if not parts and "source_sha256" in h.attrs:
+                    parts.append(f"step 0: {source_text(h.attrs)}")
+                h.attrs["resumed_with_source"] = json.dumps(parts + [f"step {step}: {source_text(source)}"])
+                h.attrs.update(source)
             for name in list(h["snapshots"].keys()):
                 if int(name) >= keep_snapshots:
                     del h["snapshots"][name]

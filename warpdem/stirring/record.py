@@ -12,6 +12,7 @@ import warp as wp
 from warpdem import __version__
 from warpdem.engine import Simulation
 from warpdem.io.output import TIMESERIES, Output
+from warpdem.io.provenance import provenance
 from warpdem.io.vtk import write_mesh_vtp, write_particles_vtp
 from warpdem.stirring import measure
 from warpdem.stirring.config import Scenario
@@ -30,12 +31,14 @@ class Record:
         self.rows = {k: [] for k in TIMESERIES}
 
     def header(self, device: str) -> None:
-        """A new output file with the resolved scenario, the versions and the device."""
+        """A new output file with the resolved scenario, the versions, the source
+        (warpdem.io.provenance) and the device."""
         self.out.create(
             {
                 "scenario": self.scn.to_text(),
                 "warpdem_version": __version__,
                 "warp_version": wp.__version__,
+                **provenance(),
                 "device": device,
                 "dt": self.der.dt,
                 "drag_dimensionless_rho": "grain density rho_g: F / (rho_g g L^2 D); *_bulk use the bulk density phi rho_g",

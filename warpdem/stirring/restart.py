@@ -17,6 +17,7 @@ from warpdem.engine import InsertionSchedule
 from warpdem.errors import ConfigError
 from warpdem.io.checkpoint import read_checkpoint
 from warpdem.io.output import TIMESERIES
+from warpdem.io.provenance import provenance
 from warpdem.stirring.config import REMOVED_KEYS, ScenarioModel
 
 # where a run is (checkpointed): the stage and whether it is set up, where the stage started,
@@ -130,7 +131,7 @@ def resume(run) -> None:
     if os.path.exists(run.output):
         try:
             run.record.out.reopen_for_resume(
-                run.meta["snapshot_index"], run.device_text, run.sim.step_count, run.scn.to_text(), allowed
+                run.meta["snapshot_index"], run.device_text, run.sim.step_count, run.scn.to_text(), allowed, provenance()
             )
         except (OSError, KeyError, ValueError) as exc:
             raise ConfigError(
