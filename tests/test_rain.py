@@ -283,6 +283,8 @@ def test_pause_mid_rain_resumes_bitwise(rain_run, tmp_path, caplog):
     m = re.search(r"([0-9,]+) of ([0-9,]+) beads rained in", lines[0])
     rained, count = int(m.group(1).replace(",", "")), int(m.group(2).replace(",", ""))
     assert count == s["rain_above_beads"] and s["rain_above_beads"] - parked <= rained <= count, lines[0]
+    # and what the skin costs: falling beads outrun half the skin, so the lists are rebuilt
+    assert float(re.search(r"([0-9.]+) rebuilds/1000 steps", lines[-1]).group(1)) > 0, lines[-1]
     with h5py.File(rain_run["out"]) as a, h5py.File(out) as b:
         for k in TIMESERIES:
             np.testing.assert_array_equal(b["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import h5py
 import numpy as np
@@ -21,6 +22,7 @@ from warpdem.io.checkpoint import read_checkpoint, write_checkpoint
 from warpdem.io.output import TIMESERIES, Output, open_output
 from warpdem.io.provenance import source_sha256
 from warpdem.stirring.config import Scenario
+from warpdem.stirring.progress import Throughput
 from warpdem.stirring.runner import Runner, run_scenario, scenario_changes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -442,3 +444,11 @@ def test_checkpoint_is_written_atomically_and_read_back(tmp_path):
     assert meta == {"stage": "rotate", "n": 3, "x": 0.5}
     np.testing.assert_array_equal(arrays["a/b"], np.arange(4.0))
     assert not os.path.exists(path + ".tmp")
+
+
+def test_progress_counts_the_rebuilds_of_its_own_steps():
+    sim = SimpleNamespace(model=SimpleNamespace(particle_count=10), step_count=5000, rebuilds=7)
+    speed = Throughput(sim)
+    assert speed.text(1.0e6) == "1.000e+06 particle-steps/s, 0.00 rebuilds/1000 steps"  # no step yet
+    sim.step_count, sim.rebuilds = 7000, 10  # 3 rebuilds in the 2,000 steps since it started
+    assert speed.text(2.5e6) == "2.500e+06 particle-steps/s, 1.50 rebuilds/1000 steps"

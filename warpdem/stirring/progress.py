@@ -111,16 +111,23 @@ class Progress:
 
 class Throughput:
     """A stage loop's speed since it started in this process: particle-steps per second of
-    wall-clock time, and the wall-clock seconds its remaining steps take at that speed."""
+    wall-clock time, the wall-clock seconds its remaining steps take at that speed, and the
+    neighbour-list rebuilds per 1000 steps (what the Verlet skin, `engine.skin`, costs)."""
 
     def __init__(self, sim):
         self.sim = sim
         self.n = sim.model.particle_count
-        self.t0, self.s0 = time.perf_counter(), sim.step_count
+        self.t0, self.s0, self.r0 = time.perf_counter(), sim.step_count, sim.rebuilds
 
     def rate(self) -> float:
         """Particle-steps per second [1/s] so far."""
         return self.n * (self.sim.step_count - self.s0) / max(time.perf_counter() - self.t0, 1e-9)
+
+    def text(self, rate: float) -> str:
+        """'R particle-steps/s, B rebuilds/1000 steps' for a progress line."""
+        steps = self.sim.step_count - self.s0
+        rebuilds = 1000.0 * (self.sim.rebuilds - self.r0) / steps if steps > 0 else 0.0
+        return f"{rate:.3e} particle-steps/s, {rebuilds:.2f} rebuilds/1000 steps"
 
     def eta(self, steps_left: int, rate: float) -> float:
         """Wall-clock seconds [s] of `steps_left` more steps at `rate` particle-steps/s."""

@@ -225,7 +225,7 @@ class Rotate(Stage):
                 r.progress.update(
                     "5 rotate",
                     f"{row['turns']:.3f}/{turns:g} turns, t = {sim.time:.4f} s, drag {row['drag_force']:.4g} N, "
-                    f"{rate:.3e} particle-steps/s, ETA {eta:.0f} s",
+                    f"{speed.text(rate)}, ETA {eta:.0f} s",
                     done=step_in_stage,
                     total=total_steps,
                 )

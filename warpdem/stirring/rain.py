@@ -283,7 +283,7 @@ def pour_above(r, stage) -> None:
             eta = speed.eta(total - done, rate)
             r.progress.update(
                 "3 pour_above (rain)",
-                f"t = {r.sim.time:.4f} s, {rained:,} of {count:,} beads rained in, {rate:.3e} particle-steps/s, ETA {eta:.0f} s",
+                f"t = {r.sim.time:.4f} s, {rained:,} of {count:,} beads rained in, {speed.text(rate)}, ETA {eta:.0f} s",
                 done=done,
                 total=total,
             )

@@ -280,7 +280,7 @@ class Runner:
                 rate = speed.rate()
                 self.progress.update(
                     label,
-                    f"t = {sim.time:.4f} s, KE/bead = {ke:.3e} J (target {thr:.1e}), {rate:.3e} particle-steps/s",
+                    f"t = {sim.time:.4f} s, KE/bead = {ke:.3e} J (target {thr:.1e}), {speed.text(rate)}",
                     done=sim.step_count - s0,
                     total=int(round(max_time / self.stage_dt())),
                 )
