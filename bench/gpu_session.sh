@@ -124,8 +124,9 @@ for part in "$@"; do
         python3 -m warpdem info "results/$name.h5" 2>/dev/null | grep -q "status: complete" \
           && cp "results/$name.h5" /tmp/study/ && echo "study: $name complete (results/$name.h5)"
       done
+      # STUDY_RESUME_ONLY=1 on a machine's last call: finish the paused points, start no other
       timeout $(( ${STUDY_WALL:-420} + 60 )) python3 -m warpdem sweep "$study" -o /tmp/study --device cuda:0 \
-        --max-wall ${STUDY_WALL:-420} 2>&1 | tee -a "$OUT/study.log" | tail -8
+        --max-wall ${STUDY_WALL:-420} ${STUDY_RESUME_ONLY:+--resume-only} 2>&1 | tee -a "$OUT/study.log" | tail -8
       for h5 in /tmp/study/*.h5; do
         name=$(basename "$h5" .h5)
         [ -f "$OUT/$name.h5" ] || [ -f "results/$name.h5" ] && continue

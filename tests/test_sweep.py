@@ -370,3 +370,23 @@ _RAN = []
 
 def _note(name):
     _RAN.append(name)
+
+
+def test_resume_only_finishes_the_paused_point_and_starts_no_other(tmp_path):
+    # the last call on a machine about to go: the paused point resumes to its end, the point
+    # never started stays unstarted (started then, it would be lost with the machine)
+    out = str(tmp_path / "out")
+    two = _sweep_file(tmp_path / "t.sweep.yaml", {"beads.E": [5.0e6], "seed": [1, 2]})
+    one = _sweep_file(tmp_path / "one.sweep.yaml", {"beads.E": [5.0e6], "seed": [1]})
+    assert run_sweep(one, out, workers=1, device="cpu", max_wall=1.0, log=[].append) == 3
+    assert output_status(os.path.join(out, NAMES[0] + ".h5")) == "paused"
+    lines = []
+    assert run_sweep(two, out, workers=1, device="cpu", resume_only=True, log=lines.append) == 3
+    text = "\n".join(lines)
+    assert f"--resume-only: 1 points not started ({NAMES[1]})" in text
+    assert f"sweep: {NAMES[0]} complete" in text and "(without --resume-only to start the others)" in text
+    assert output_status(os.path.join(out, NAMES[0] + ".h5")) == "complete"
+    assert not os.path.exists(os.path.join(out, NAMES[1] + ".h5"))
+    again = []
+    assert run_sweep(two, out, workers=1, device="cpu", resume_only=True, log=again.append) == 3
+    assert "sweep: 1/2 complete, nothing to run (--resume-only)" in again and not any("local cluster" in x for x in again)

@@ -38,6 +38,12 @@ def add_sweep_arguments(p):
         action="store_true",
         help="validate and list the points, their state and their rotation's particle-steps; run nothing",
     )
+    p.add_argument(
+        "--resume-only",
+        action="store_true",
+        help="run only the paused points (those with a checkpoint), start no other: for a machine's last minutes (exit 3 "
+        "while points are left)",
+    )
     p.add_argument("--progress-every", type=float, default=30.0, metavar="SECONDS", help="progress line interval (default 30)")
     return p
 
@@ -60,6 +66,7 @@ def sweep_command(args) -> int:
         max_wall=args.max_wall,
         progress_every=args.progress_every,
         dry_run=args.dry_run,
+        resume_only=args.resume_only,
     )
 
 

@@ -10,8 +10,8 @@ resumes; a failed point is reported with the last lines of its log and does not 
     run_sweep(path, out, scheduler="tcp://10.0.0.1:8786")                          # a running cluster
     run_sweep(path, out, client=distributed.Client(SLURMCluster(...)))            # docs/sweep.md
 
-Exit status (what `warpdem sweep` returns): 0 every point complete, 3 some paused or interrupted
-(run the same command again to continue), 1 some failed, 2 the sweep file or a point is invalid
+Exit status (what `warpdem sweep` returns): 0 every point complete, 3 some paused or interrupted,
+or not started under --resume-only (run the same command again to continue), 1 some failed, 2 the sweep file or a point is invalid
 (nothing ran), 130 interrupted.
 """
 
@@ -318,9 +318,13 @@ def run_sweep(
     client=None,
     log=None,
     dry_run: bool = False,
+    resume_only: bool = False,
 ) -> int:
     """Validate every point, then run those not complete; the exit status (module docstring).
-    `dry_run`: validate and list the points and their state, write and run nothing."""
+    `dry_run`: validate and list the points and their state, write and run nothing.
+    `resume_only`: run only the points with a checkpoint to resume, start none (the last call
+    on a machine about to go: a point started then would be lost with it); exit 3 while
+    points are left unstarted."""
     log = log or (lambda msg: print(msg, flush=True))
     try:
         sweep = load_sweep(sweep_path)
@@ -357,9 +361,13 @@ def run_sweep(
     done = len(rows) - len(todo)
     resume = sum(1 for r in todo if os.path.exists(r["paths"]["checkpoint"]))
     log(f"sweep: {len(rows)} points in {out_dir}: {done} complete, {resume} to resume, {len(todo) - resume} to start")
+    unstarted = [r["name"] for r in todo if not os.path.exists(r["paths"]["checkpoint"])] if resume_only else []
+    if unstarted:
+        todo = [r for r in todo if r["name"] not in unstarted]
+        log(f"sweep: --resume-only: {len(unstarted)} points not started ({', '.join(unstarted)})")
     if not todo:
-        log(f"sweep: {len(rows)}/{len(rows)} complete, nothing to run")
-        return EXIT_OK
+        log(f"sweep: {done}/{len(rows)} complete, nothing to run" + (" (--resume-only)" if unstarted else ""))
+        return EXIT_PAUSED if unstarted else EXIT_OK
     try:
         import distributed  # noqa: PLC0415
     except ImportError:
@@ -470,8 +478,9 @@ def run_sweep(
         return EXIT_INTERRUPTED
     if failed:
         return EXIT_FAILED
-    if any(s in ("paused", "interrupted", "deferred") for s in states):
-        log("sweep: run the same command again to continue the paused points")
+    if any(s in ("paused", "interrupted", "deferred") for s in states) or unstarted:
+        more = " (without --resume-only to start the others)" if unstarted else ""
+        log("sweep: run the same command again to continue the paused points" + more)
         return EXIT_PAUSED
     return EXIT_OK
 
