@@ -10,9 +10,9 @@ resumes; a failed point is reported with the last lines of its log and does not 
     run_sweep(path, out, scheduler="tcp://10.0.0.1:8786")                          # a running cluster
     run_sweep(path, out, client=distributed.Client(SLURMCluster(...)))            # docs/sweep.md
 
-Exit status (what `warpdem sweep` returns): 0 every point complete, 3 some paused or interrupted,
-or not started under --resume-only (run the same command again to continue), 1 some failed, 2 the sweep file or a point is invalid
-(nothing ran), 130 interrupted.
+Exit status (what `warpdem sweep` returns): 0 every point complete, 3 some paused, interrupted
+or, under --resume-only, not started (run the same command again to continue), 1 some failed,
+2 the sweep file or a point is invalid (nothing ran), 130 interrupted.
 """
 
 from __future__ import annotations
