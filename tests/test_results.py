@@ -471,3 +471,30 @@ def test_pressure_minimum_needs_prominence():
     # masked points (the averaging sphere off the bed) are ignored
     valid[35:46] = False
     assert math.isnan(local_minimum_above(z, 1.0 - z + wiggle, valid, 0.0, 1.0))
+
+
+def test_a_hydrostatic_axis_is_one_of_hydrostatic(run_file, tmp_path):
+    # P(z) = phi rho_g g (z_surface - z) on the axis, a column that no wall or arch holds up:
+    # the pressure just above the stirrer is 1.0 of hydrostatic (bubble_table), wherever the
+    # first valid point above the stirrer lies
+    path = str(tmp_path / "hydrostatic.h5")
+    shutil.copy(run_file["path"], path)
+    r = run_file["scn"]
+    za, L, D = r["derived"]["axis_height"], r["stirrer"]["length"], r["stirrer"]["diameter"]
+    phi = 0.61
+    with h5py.File(path, "a") as h:
+        h.attrs["packing_fraction"] = phi
+        zs = float(h.attrs["free_surface_height"])
+        g = h["analysis/stationary_rotating"]
+        a = g["axis_profile"]
+        z = a["z"][:]
+        valid = z > za + 0.5 * D + 0.3 * L  # the first points above the stirrer invalid
+        p = phi * g.attrs["pressure_scale_rho_g_L"] * (zs - z) / L
+        a["pressure"][...] = p
+        a["valid"][...] = valid
+        first = np.nonzero(valid)[0][0]
+        g.attrs["pressure_above_stirrer"] = p[first]
+    (b,) = tables.bubble_table([path]).to_dict("records")
+    assert b["pressure_above_stirrer_of_hydrostatic"] == pytest.approx(1.0, rel=1e-12)
+    assert b["z_above_stirrer_over_L"] == pytest.approx((z[first] - za) / L, rel=1e-12)
+    assert b["z_above_stirrer_over_L"] > 0.5 * D / L + 0.3

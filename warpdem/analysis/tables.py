@@ -450,9 +450,13 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
     """One row per file with analysis/<group> (Fig. 6b and the wall load of Section IV), sorted
     by (E, h_over_L): name, path, E, E_star, h_over_L, axis_over_L, z_drop_over_L,
     bubble_size_over_L = (z_drop - h_axis) / L (NaN without a pressure minimum above the
-    stirrer), pressure_above_stirrer_dimensionless = P / (rho_g g L), wall_weight_fraction,
-    snapshots, pour. z_drop is found in the stored axis profile by warpdem.analysis.fields.z_drop,
-    not read from the group's attribute, so that every file is read with the same rule."""
+    stirrer), pressure_above_stirrer_dimensionless = P / (rho_g g L) at the first valid point of
+    the axis profile above the stirrer (z_above_stirrer_over_L above the axis),
+    pressure_above_stirrer_of_hydrostatic = P / (phi rho_g g (z_surface - z)) with the bulk
+    packing fraction phi (the weight of the column above that point, pressure 1 when no wall or
+    arch carries any of it), wall_weight_fraction, snapshots, pour. z_drop is found in the stored
+    axis profile by warpdem.analysis.fields.z_drop, not read from the group's attribute, so that
+    every file is read with the same rule."""
     rows = []
     for p in paths:
         with open_run(p) as h:
@@ -462,6 +466,12 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
             g = h["analysis"][group]
             za = scn["derived"]["axis_height"]
             z_drop = _z_drop(h, scn, g)
+            a = g["axis_profile"]
+            z = a["z"][:]
+            above = np.nonzero(a["valid"][:].astype(bool) & (z > za + 0.5 * scn["stirrer"]["diameter"]))[0]
+            z_p = float(z[above[0]]) if len(above) else NAN
+            zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
+            p_dim = attr(g, "pressure_above_stirrer") / scale
             rows.append(
                 {
                     "name": scn["name"],
@@ -472,7 +482,9 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
                     "axis_over_L": za / L,
                     "z_drop_over_L": z_drop / L,
                     "bubble_size_over_L": (z_drop - za) / L,
-                    "pressure_above_stirrer_dimensionless": attr(g, "pressure_above_stirrer") / scale,
+                    "z_above_stirrer_over_L": (z_p - za) / L,
+                    "pressure_above_stirrer_dimensionless": p_dim,
+                    "pressure_above_stirrer_of_hydrostatic": p_dim / (attr(h, "packing_fraction") * (zs - z_p) / L),
                     "wall_weight_fraction": attr(g, "wall_weight_fraction"),
                     "snapshots": attr(g, "snapshots", 0),
                     "pour": pour(scn),
