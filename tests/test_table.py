@@ -57,6 +57,7 @@ def test_one_row_per_point_of_a_sweep_directory_with_the_override_columns(run_fi
     assert list(df["status"]) == ["complete", "complete", "missing"]
     assert df["bead_count"][0] == df["bead_count"][1] == 200 and math.isnan(df["drag_stationary"][2])
     assert list(df["analysed"]) == [True, True, False] and df["path"][2] == str(out / "p3.h5")
+    assert list(df["device"][:2]) == ["cpu", "cpu"] and list(df["source_commit"][:2]) == ["", ""]  # written without one
     # each row is the file's run_summary, the point's name for the scenario's
     for i, name in enumerate(["p1", "p2", "p3"]):
         row = tables.run_summary(str(out / f"{name}.h5"))

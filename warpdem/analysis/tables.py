@@ -137,6 +137,8 @@ RUN_COLUMNS = (
         "mu_during_pour",
         "scale",
         "analysed",
+        "device",
+        "source_commit",
     )
     + tuple(f"drag_{w}{s}" for w in WINDOWS for s in ("_dimensionless_bulk", "_spread", "_std", "_std_dimensionless", "_std_bin"))
 )
@@ -273,6 +275,8 @@ def _read_summary(h) -> dict:
         "scale": scale,
         "analysed": FIRST in groups and STATIONARY in groups,
         "fill_method": scn["fill"].get("method", "lattice"),
+        "device": attr(h, "device", ""),
+        "source_commit": attr(h, "source_commit", ""),
     }
     if STATIONARY in groups and "axis_profile" in groups[STATIONARY]:
         g = groups[STATIONARY]
