@@ -15,9 +15,11 @@
 #             by the next call on the warm machine; complete points analysed and reduced into $OUT, every
 #             point's log with the calls' record in $OUT/study_logs.tgz; a point's reduced file in
 #             results/ (kept by `device_tree.sh slim`) marks it complete (not run, not returned again)
-#   pack      the checkpoints of the study's paused points packed into $OUT/travel, 6 parts a call
-#             (alone in its call; PACK_FROM=6, 12, ... for the rest)
-#   unpack    packed checkpoints carried in .devwarp/travel (over several calls) into /tmp/study
+#   pack      the checkpoints of the study's paused points packed into $OUT/travel with their outputs
+#             reduced (analyses and time series travel, snapshots not), 7 files a call (alone in its
+#             call; PACK_FROM=N, as it prints, for the rest)
+#   unpack    packed checkpoints and reduced outputs carried in .devwarp/travel (over several calls)
+#             into /tmp/study
 #   variants  the stirring benchmark and the CUDA tests of this tree ("head") and of each variant tree in
 #             VARIANTS ("TAG:DIR ...", git archives of variant branches or of an earlier commit, the
 #             baseline, in .devwarp/; each runs its own engine from inside its folder), same card and
@@ -139,35 +141,55 @@ for part in "$@"; do
       (cd /tmp/study && tar -czf "$OUT/study_logs.tgz" $(ls *.log calls.jsonl table.md 2>/dev/null)) ;;
     pack)
       # the checkpoints of the points paused in /tmp/study, packed (warpdem checkpoint pack) into
-      # /tmp/pack of the machine, and their manifests and parts PACK_FROM (default 0) to
-      # PACK_FROM + 5 copied into $OUT/travel: at most 8 files come back, gpu.txt one of them,
-      # so run it alone in its call, and again with PACK_FROM=6 ... while parts are left
+      # /tmp/pack of the machine, with each output reduced (its analyses and time series, no
+      # snapshots: the first-half-turn window analysed first when the point has passed it, since
+      # its snapshots stay behind); the manifests, with PACK_FROM=0 (the default) the reduced
+      # outputs, and the parts from PACK_FROM on go into $OUT/travel, 7 files at most beside
+      # gpu.txt: run it alone in its call, and again with PACK_FROM=N (the next part) while parts are left
+      # (part numbers count within a point: with one GPU worker, one point is paused at a time)
       for ck in /tmp/study/*.h5.ckpt; do
         [ -f "$ck" ] || continue
         name=$(basename "$ck" .h5.ckpt)
-        python3 -m warpdem info "/tmp/study/$name.h5" 2>/dev/null | grep -q "status: complete" && continue
+        h5=/tmp/study/$name.h5
+        python3 -m warpdem info "$h5" 2>/dev/null | grep -q "status: complete" && continue
         [ -f "/tmp/pack/$name.h5.ckpt.travel.json" ] || python3 -m warpdem checkpoint pack "$ck" /tmp/pack --part-mib ${PART_MIB:-15.9}
+        if [ -f "$h5" ] && [ ! -f "/tmp/pack/$name.h5" ]; then
+          python3 -m warpdem analyze "$h5" --window first-half-turn --device cuda:0 > /dev/null 2>&1 \
+            || echo "pack: $name: no first-half-turn analysis (not past its first half turn yet)"
+          python3 -m warpdem reduce "$h5" "/tmp/pack/$name.h5"
+        fi
       done
       mkdir -p "$OUT/travel"
       from=${PACK_FROM:-0}
       sent=0
-      for f in /tmp/pack/*.travel.json /tmp/pack/*.part-*; do
+      room=7
+      for f in /tmp/pack/*.travel.json; do [ -f "$f" ] && cp "$f" "$OUT/travel/" && room=$((room - 1)); done
+      if [ "$from" = 0 ]; then
+        for f in /tmp/pack/*.h5; do [ -f "$f" ] && cp "$f" "$OUT/travel/" && room=$((room - 1)); done
+      fi
+      for f in /tmp/pack/*.part-*; do
         [ -f "$f" ] || continue
-        case $f in *.part-*) k=$((10#${f##*.part-})); { [ $k -lt $from ] || [ $sent -ge 6 ]; } && continue; sent=$((sent + 1)) ;; esac
-        cp "$f" "$OUT/travel/"
+        k=$((10#${f##*.part-})); { [ $k -lt $from ] || [ $sent -ge $room ]; } && continue
+        sent=$((sent + 1)); cp "$f" "$OUT/travel/"; last=$k
       done
-      ls -la "$OUT/travel"; echo "pack: parts in /tmp/pack: $(ls /tmp/pack/*.part-* 2>/dev/null | wc -l), sent $sent from $from" ;;
+      ls -la "$OUT/travel"
+      total=$(ls /tmp/pack/*.part-* 2>/dev/null | wc -l)
+      more=""; [ -n "${last:-}" ] && [ $((last + 1)) -lt $total ] && more=" (the rest: PACK_FROM=$((last + 1)))"
+      echo "pack: parts in /tmp/pack: $total, sent $sent from $from$more" ;;
     unpack)
       # packed checkpoints carried in .devwarp/travel, over as many calls as their size needs (each
       # call's parts are kept in /tmp/travel); one whose parts are all there becomes
-      # /tmp/study/NAME.h5.ckpt, which the next `study` resumes (the output rebuilt from it)
+      # /tmp/study/NAME.h5.ckpt, which the next `study` resumes, onto the reduced output that
+      # came with it (its analyses kept) or else an output rebuilt from the checkpoint
       mkdir -p /tmp/travel /tmp/study
       cp .devwarp/travel/* /tmp/travel/ 2>/dev/null
       for m in /tmp/travel/*.travel.json; do
         [ -f "$m" ] || continue
         ck=/tmp/study/$(basename "$m" .travel.json)
         [ -f "$ck" ] && { echo "unpack: $ck is there"; continue; }
-        python3 -m warpdem checkpoint unpack "$m" "$ck" || echo "unpack: $(basename "$m"): not all parts yet (carry the rest)"
+        python3 -m warpdem checkpoint unpack "$m" "$ck" || { echo "unpack: $(basename "$m"): not all parts yet (carry the rest)"; continue; }
+        out=/tmp/travel/$(basename "$ck" .ckpt)
+        [ -f "$out" ] && [ ! -f "${ck%.ckpt}" ] && cp "$out" "${ck%.ckpt}" && echo "unpack: $(basename "$out"): the reduced output, its analyses kept"
       done ;;
     *) echo "gpu_session.sh: unknown part $part (parity bench skins stirdeep ensemble suite variants profile study pack unpack)" ;;
   esac

@@ -20,6 +20,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from util import pausing_runner
 
 from warpdem.cli import main
 from warpdem.errors import ConfigError, SimulationError
@@ -27,6 +28,7 @@ from warpdem.io.checkpoint import read_checkpoint
 from warpdem.io.output import TIMESERIES, info
 from warpdem.stirring.config import Scenario
 from warpdem.stirring.guards import scenario_names as _scenario_names
+from warpdem.stirring.protocol import ROW_STAGE
 from warpdem.stirring.runner import Runner, check_memory, run_scenario, scenario_changes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -412,6 +414,42 @@ def test_checkpoint_packed_to_travel_resumes_in_a_fresh_folder(small_run, tmp_pa
         assert "rebuilt_from_checkpoint" in h.attrs
         for k in TIMESERIES:
             np.testing.assert_array_equal(h["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)
+
+
+def test_a_reduced_output_travels_with_the_checkpoint_and_keeps_its_analysis(small_run, tmp_path):
+    # a point paused at a machine's end, its first-half-turn window analysed there and the output
+    # reduced (no snapshots): the reduced file beside the unpacked checkpoint on the next machine
+    # keeps the analysis, and the resumed run's time series are bitwise the uninterrupted run's
+    with h5py.File(small_run["out"], "r") as a:
+        rot = a["timeseries/stage"][:] == ROW_STAGE["rotate"]
+        steps = a["timeseries/step"][:][rot & (a["timeseries/turns"][:] > 0.2)]
+        snapshots = sorted(a["snapshots"], key=int)
+    first = tmp_path / "first"
+    first.mkdir()
+    out = str(first / "run.h5")
+    scn = Scenario.from_yaml(small_run["yaml"])
+    r = pausing_runner(scn, out, int(steps[0]), device="cpu")
+    assert r.run()["paused"]
+    assert main(["analyze", out, "--window", "first-half-turn", "--grid", "4x4x6"]) == 0
+    with h5py.File(out, "r") as h:
+        kept = sorted(h["snapshots"], key=int)
+        fields = h["analysis/first_half_turn_rotating/pressure"][:]
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    moved = str(fresh / "run.h5")
+    assert main(["reduce", out, moved]) == 0
+    shutil.copy(out + ".ckpt", moved + ".ckpt")
+    assert main(["run", small_run["yaml"], "-o", moved, "--device", "cpu", "--resume"]) == 0
+    with h5py.File(moved, "r") as h, h5py.File(small_run["out"], "r") as a:
+        assert h.attrs["status"] == "complete" and "rebuilt_from_checkpoint" not in h.attrs
+        for k in TIMESERIES:
+            np.testing.assert_array_equal(h["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)
+        np.testing.assert_array_equal(h["analysis/first_half_turn_rotating/pressure"][:], fields.astype(np.float32))
+        # the snapshots before the pause stayed behind; those after it are the first run's
+        assert h["snapshots"].attrs["dropped"] == len(kept)
+        assert sorted(h["snapshots"], key=int) == [k for k in snapshots if k not in kept]
+        last = snapshots[-1]
+        np.testing.assert_array_equal(h[f"snapshots/{last}/positions"][:], a[f"snapshots/{last}/positions"][:])
 
 
 def test_moved_scenario_resumes(small_run, tmp_path):
