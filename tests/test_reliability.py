@@ -26,6 +26,7 @@ from warpdem.cli import main
 from warpdem.errors import ConfigError, SimulationError
 from warpdem.io.checkpoint import read_checkpoint
 from warpdem.io.output import TIMESERIES, info
+from warpdem.stirring import record, restart
 from warpdem.stirring.config import Scenario
 from warpdem.stirring.guards import scenario_names as _scenario_names
 from warpdem.stirring.protocol import ROW_STAGE
@@ -279,6 +280,25 @@ def test_resume_with_the_output_deleted_rebuilds_it_and_says_so(small_run, tmp_p
         for k in TIMESERIES:
             np.testing.assert_array_equal(h["timeseries"][k][:], a["timeseries"][k][:], err_msg=k)
     assert "rebuilt_from_checkpoint" in info(out)
+
+
+def test_an_output_rebuilt_by_other_code_lists_both_sources(small_run, tmp_path, monkeypatch):
+    # the checkpoint remembers the lost output's source, so that the rebuilt output names the code
+    # of each part as a resume onto the output does
+    out = _copy_run(small_run, tmp_path)
+    os.remove(out)
+    with h5py.File(small_run["out"], "r") as a:
+        first = {k: str(a.attrs[k]) for k in ("source_sha256", "source_commit")}
+    other = {"source_sha256": "f" * 64, "source_commit": "abc+changes"}
+    for module in (record, restart):
+        monkeypatch.setattr(module, "provenance", lambda: dict(other))
+    Runner(Scenario.from_yaml(small_run["yaml"]), out, device="cpu").run(resume=True)
+    with h5py.File(out, "r") as h:
+        assert h.attrs["source_sha256"] == other["source_sha256"]
+        parts = json.loads(h.attrs["resumed_with_source"])
+        assert parts[0] == f"step 0: {first['source_commit'] or 'not a git checkout'}, sha256 {first['source_sha256'][:16]}"
+        assert parts[1].endswith(": abc+changes, sha256 ffffffffffffffff") and len(parts) == 2
+    assert "resumed with other sources: step 0: " in info(out)
 
 
 def test_resume_with_an_unreadable_output_is_refused_and_leaves_it(small_run, tmp_path, capsys):

@@ -26,7 +26,7 @@ import h5py
 import numpy as np
 
 from warpdem.errors import ConfigError
-from warpdem.io.provenance import describe, source_text
+from warpdem.io.provenance import SOURCE_KEYS, describe, resumed_with
 from warpdem.io.signals import uninterrupted
 
 TIMESERIES_UNITS = {
@@ -209,17 +209,15 @@ class Output:
 
     def reopen_for_resume(
         self, keep_snapshots: int, device: str, step: int, scenario_text: str, changes: list[str], source: dict | None = None
-    ) -> None:
+    ) -> dict:
         """Prepare an existing file for a resumed run: drop the snapshots from `keep_snapshots`
         on, record a change of device or of source (`source`: warpdem.io.provenance's attributes)
         and the scenario keys the resume changed; the time series is rewritten from the
-        checkpoint's rows at the next write."""
+        checkpoint's rows at the next write. Returns the file's source attributes (SOURCE_KEYS)."""
         with self._open() as h:
-            if source and h.attrs.get("source_sha256") != source["source_sha256"]:  # each part's code
-                parts = json.loads(h.attrs.get("resumed_with_source", "[]"))
-                if not parts and "source_sha256" in h.attrs:
-                    parts.append(f"step 0: {source_text(h.attrs)}")
-                h.attrs["resumed_with_source"] = json.dumps(parts + [f"step {step}: {source_text(source)}"])
+            parts = resumed_with(h.attrs, source, step) if source else None
+            if parts is not None:  # each part's code
+                h.attrs["resumed_with_source"] = parts
                 h.attrs.update(source)
             for name in list(h["snapshots"].keys()):
                 if int(name) >= keep_snapshots:
@@ -230,4 +228,6 @@ class Output:
             if changes:  # the output records the settings it now runs with, and what changed
                 h.attrs["scenario"] = scenario_text
                 h.attrs["resume_changes"] = json.dumps(json.loads(h.attrs.get("resume_changes", "[]")) + changes)
+            kept = {k: str(h.attrs[k]) for k in SOURCE_KEYS if k in h.attrs}
         self.rows_written = 0
+        return kept

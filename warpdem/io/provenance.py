@@ -5,6 +5,7 @@ code that produced it."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import subprocess
 
@@ -76,6 +77,21 @@ def provenance() -> dict:
 def source_text(attrs) -> str:
     """'COMMIT, sha256 HASH16' of provenance()'s attributes."""
     return f"{attrs.get('source_commit') or 'not a git checkout'}, sha256 {str(attrs['source_sha256'])[:16]}"
+
+
+def resumed_with(earlier, now: dict, step: int) -> str | None:
+    """The output's `resumed_with_source` (JSON list of 'step N: source') once a resume at
+    `step` runs other code than the output's `earlier` attributes name; None for the same code.
+    The first entry names the code of step 0 (when the earlier attributes name one)."""
+    if earlier.get("source_sha256") == now["source_sha256"]:
+        return None
+    parts = json.loads(earlier.get("resumed_with_source", "[]"))
+    if not parts and "source_sha256" in earlier:
+        parts.append(f"step 0: {source_text(earlier)}")
+    return json.dumps(parts + [f"step {step}: {source_text(now)}"])
+
+
+SOURCE_KEYS = ("source_sha256", "source_commit", "resumed_with_source")
 
 
 def describe(attrs) -> str | None:

@@ -30,20 +30,22 @@ class Record:
         self.out = Output(output)
         self.rows = {k: [] for k in TIMESERIES}
 
-    def header(self, device: str) -> None:
+    def header(self, device: str) -> dict:
         """A new output file with the resolved scenario, the versions, the source
-        (warpdem.io.provenance) and the device."""
+        (warpdem.io.provenance, returned) and the device."""
+        source = provenance()
         self.out.create(
             {
                 "scenario": self.scn.to_text(),
                 "warpdem_version": __version__,
                 "warp_version": wp.__version__,
-                **provenance(),
+                **source,
                 "device": device,
                 "dt": self.der.dt,
                 "drag_dimensionless_rho": "grain density rho_g: F / (rho_g g L^2 D); *_bulk use the bulk density phi rho_g",
             }
         )
+        return source
 
     def flush(self, summary: dict, stage: str, status: str | None = None) -> None:
         """The rows so far, the summary and the stage (and `status`) to the output."""

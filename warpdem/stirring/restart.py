@@ -17,7 +17,7 @@ from warpdem.engine import InsertionSchedule
 from warpdem.errors import ConfigError
 from warpdem.io.checkpoint import read_checkpoint
 from warpdem.io.output import TIMESERIES
-from warpdem.io.provenance import provenance
+from warpdem.io.provenance import provenance, resumed_with
 from warpdem.stirring.config import REMOVED_KEYS, ScenarioModel
 
 # where a run is (checkpointed): the stage and whether it is set up, where the stage started,
@@ -130,7 +130,7 @@ def resume(run) -> None:
     run.rng.bit_generator.state = meta["rng"]
     if os.path.exists(run.output):
         try:
-            run.record.out.reopen_for_resume(
+            run.source = run.record.out.reopen_for_resume(
                 run.meta["snapshot_index"], run.device_text, run.sim.step_count, run.scn.to_text(), allowed, provenance()
             )
         except (OSError, KeyError, ValueError) as exc:
@@ -143,7 +143,7 @@ def resume(run) -> None:
                 ]
             ) from None
     else:
-        rebuild_output(run, run.meta["snapshot_index"])
+        rebuild_output(run, run.meta["snapshot_index"], meta.get("source") or {})
     run.flush()
     run._last_ckpt_step = run.sim.step_count
     run.log.info(f"resumed from {run.ckpt} at step {run.sim.step_count} (stage {run.meta['stage']}, t = {run.sim.time:.4g} s)")
@@ -164,14 +164,20 @@ def pad_to_capacity(sim, exact: dict) -> dict:
     return out
 
 
-def rebuild_output(run, lost: int) -> None:
+def rebuild_output(run, lost: int, earlier: dict) -> None:
     """A new output for a resume whose output file is missing: the header, and at the next
     flush the checkpoint's time series and summary; the `lost` snapshots written before
-    are gone, which the log and the file's `rebuilt_from_checkpoint` attribute say."""
+    are gone, which the log and the file's `rebuilt_from_checkpoint` attribute say. `earlier`:
+    the lost output's source attributes, from the checkpoint (a change of code is listed, as a
+    resume onto the output lists it)."""
     run.write_header()
     what = f"snapshots 0 to {lost - 1} were in the missing file and are lost" if lost else "no snapshot was lost"
     note = f"step {run.sim.step_count}: the output was missing, rebuilt from {run.ckpt}; {what}"
-    run.record.out.set_attrs({"rebuilt_from_checkpoint": note})
+    attrs = {"rebuilt_from_checkpoint": note}
+    parts = resumed_with(earlier, run.source, run.sim.step_count) if earlier else None
+    if parts is not None:
+        attrs["resumed_with_source"] = run.source["resumed_with_source"] = parts
+    run.record.out.set_attrs(attrs)
     run.log.info(f"the output {run.output!r} was missing: rebuilt from the checkpoint (header, time series, summary); {what}")
 
 

@@ -99,6 +99,7 @@ class Runner:
         self.app = Apparatus(scenario, self.device, self.block)
         self.rng = np.random.default_rng(self.cfg.seed)
         self.meta = copy.deepcopy(NEW_META)
+        self.source = {}  # the output's source attributes (warpdem.io.provenance), checkpointed
         self.sim: Simulation | None = None
         self.with_mesh = False
         self.domain = None
@@ -172,7 +173,7 @@ class Runner:
         )
 
     def write_header(self) -> None:
-        self.record.header(self.device_text)
+        self.source = self.record.header(self.device_text)
 
     def attempt(self) -> dict:
         """This process's share of the run (the sweep's throughput report, warpdem.sweep.calls):
@@ -203,6 +204,7 @@ class Runner:
             domain=self.domain,
             n_beads=sim.model.particle_count,
             scenario=self.scn.to_text(),
+            source=self.source,
         )
         arrays = {"x_by_id": sim.positions()}
         arrays.update({"exact/" + k: v for k, v in sim.exact_state().items()})
@@ -233,9 +235,6 @@ class Runner:
     def resume(self) -> None:
         """Continue from the checkpoint (warpdem.stirring.restart.resume)."""
         restart.resume(self)
-
-    def rebuild_output(self, lost: int) -> None:
-        restart.rebuild_output(self, lost)
 
     # ------------------------------------------------------------------ stepping
     def advance(self, steps: int, stage_index: int) -> None:
