@@ -335,9 +335,8 @@ def main():
                 rows[-1]["ratio_to_naive"] = rows[-1]["particle_steps_per_s"] / base if base else None
             if args.json:
                 with open(args.json, "w") as fh:
-                    data = {"device": dev.name, "warp": wp.__version__, **provenance(), "copy_bandwidth": bw, "rows": rows}
-                    data["naive_rows"] = naive
-                    json.dump(dict(data, args=vars(args)), fh, indent=1)
+                    data = {"device": dev.name, "warp": wp.__version__, **provenance()}
+                    json.dump(dict(data, copy_bandwidth=bw, rows=rows, naive_rows=naive, args=vars(args)), fh, indent=1)
     print(
         f"\nwarpdem stirring stage on {dev.name} (warp {wp.__version__}), E = {args.E:g} Pa, "
         f"{args.steps} steps timed after {args.skip}" + (" (rounded up to whole graphs)" if dev.is_cuda else "")

@@ -88,6 +88,13 @@ def z_drop(z, p, valid, axis_height, D, surface, R) -> float:
     return local_minimum_above(z, p, valid, axis_height + 0.5 * D, surface - R)
 
 
+def first_above_stirrer(z, valid, axis_height, D) -> int:
+    """The index of the first valid point of an axis profile above the stirrer's top
+    (axis_height + D / 2), where `pressure_above_stirrer` is read; -1 if none."""
+    above = np.nonzero(valid & (z > axis_height + 0.5 * D))[0]
+    return int(above[0]) if len(above) else -1
+
+
 def _frame(x, contacts, stirrer_vertices, angle, rotating):
     if not rotating:
         return x, contacts, stirrer_vertices
@@ -164,8 +171,8 @@ def analyze(
         zline = line[:, 2]
         Pl, phil, vl = P[ng:], phi[ng:], valid[ng:]
         zd = z_drop(zline, Pl, vl, za, D, zs, R)
-        first_above = np.nonzero(vl & (zline > za + 0.5 * D))[0]
-        p_cyl = float(Pl[first_above[0]]) if len(first_above) else float("nan")
+        k = first_above_stirrer(zline, vl, za, D)
+        p_cyl = float(Pl[k]) if k >= 0 else float("nan")
         out = {
             "window": wname,
             "frame": frame,

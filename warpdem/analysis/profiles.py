@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from warpdem.analysis.coarse import principal_stresses
+from warpdem.analysis.fields import first_above_stirrer
 from warpdem.analysis.runfile import FIRST, STATIONARY, analysis_groups, attr, geometry, has_analysis, open_run
 from warpdem.errors import ConfigError
 from warpdem.io.reduce import DERIVED_FIELDS
@@ -59,11 +60,9 @@ def axis_profile(path: str, group: str = STATIONARY) -> dict:
             "D": D,
             "scale": scale,
         }
-        above = np.nonzero(out["valid"] & (z > scn["derived"]["axis_height"] + 0.5 * D))[0]
-        out["z_above_stirrer_over_L"] = float(z[above[0]] / L) if len(above) else float("nan")
-        out["pressure_above_stirrer_dimensionless"] = (
-            float(out["pressure_dimensionless"][above[0]]) if len(above) else float("nan")
-        )
+        k = first_above_stirrer(z, out["valid"], scn["derived"]["axis_height"], D)
+        out["z_above_stirrer_over_L"] = float(z[k] / L) if k >= 0 else float("nan")
+        out["pressure_above_stirrer_dimensionless"] = float(out["pressure_dimensionless"][k]) if k >= 0 else float("nan")
         out["attrs"] = {k: attr(g, k) for k in g.attrs}
         return out
 

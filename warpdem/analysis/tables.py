@@ -51,6 +51,7 @@ import os
 import numpy as np
 import pandas as pd
 
+from warpdem.analysis.fields import first_above_stirrer
 from warpdem.analysis.fields import z_drop as find_z_drop
 from warpdem.analysis.runfile import (
     FIRST,
@@ -472,8 +473,8 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
             z_drop = _z_drop(h, scn, g)
             a = g["axis_profile"]
             z = a["z"][:]
-            above = np.nonzero(a["valid"][:].astype(bool) & (z > za + 0.5 * scn["stirrer"]["diameter"]))[0]
-            z_p = float(z[above[0]]) if len(above) else NAN
+            k = first_above_stirrer(z, a["valid"][:].astype(bool), za, scn["stirrer"]["diameter"])
+            z_p = float(z[k]) if k >= 0 else NAN
             zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
             p_dim = attr(g, "pressure_above_stirrer") / scale
             rows.append(
