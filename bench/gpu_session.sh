@@ -154,8 +154,8 @@ for part in "$@"; do
         python3 -m warpdem info "$h5" 2>/dev/null | grep -q "status: complete" && continue
         [ -f "/tmp/pack/$name.h5.ckpt.travel.json" ] || python3 -m warpdem checkpoint pack "$ck" /tmp/pack --part-mib ${PART_MIB:-15.9}
         if [ -f "$h5" ] && [ ! -f "/tmp/pack/$name.h5" ]; then
-          python3 -m warpdem analyze "$h5" --window first-half-turn --device cuda:0 > /dev/null 2>&1 \
-            || echo "pack: $name: no first-half-turn analysis (not past its first half turn yet)"
+          python3 -m warpdem analyze "$h5" --window first-half-turn --device cuda:0 > "/tmp/pack/$name.analyze.log" 2>&1 \
+            || { echo "pack: $name: the first-half-turn analysis failed (a point before its first half turn has none):"; tail -3 "/tmp/pack/$name.analyze.log"; }
           python3 -m warpdem reduce "$h5" "/tmp/pack/$name.h5"
         fi
       done

@@ -2,8 +2,11 @@
 package's and kernels' .py files, and the git commit of a source checkout, marked when the
 checkout's warpdem/ or kernels/ differ from it."""
 
+import os
 import shutil
+import site
 import subprocess
+import sys
 
 import pytest
 
@@ -32,6 +35,23 @@ def test_the_running_package_hashes_its_kernels_once():
     assert "warpdem/io/provenance.py" in names and "kernels/__init__.py" in names
     assert not any(n.startswith("warpdem/kernels/") for n in names)
     assert len(names) == len(set(names))
+
+
+def test_a_source_checkout_on_the_path_hashes_the_same_sources():
+    # as on the GPU machine: the repository root on sys.path, no installed warpdem (python -S
+    # skips the editable install's finder; warp and numpy come from site-packages given as paths)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = (
+        "import sys; sys.path[:0] = [sys.argv[1]]; sys.path += sys.argv[2:]\n"
+        "import warpdem, warpdem.io.provenance as p\n"
+        "print(warpdem.kernels.__file__); print(p.source_sha256())"
+    )
+    cmd = [sys.executable, "-S", "-c", code, root, *site.getsitepackages()]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    kernels_file, sha = r.stdout.split()[-2:]
+    assert kernels_file == os.path.join(root, "kernels", "__init__.py")
+    assert sha == provenance.source_sha256()
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")

@@ -15,6 +15,7 @@ if _ilu.find_spec("warpdem.kernels") is None:  # pragma: no cover - depends on h
     _mod = _ilu.module_from_spec(_spec)
     _sys.modules["warpdem.kernels"] = _mod
     _spec.loader.exec_module(_mod)
+    kernels = _mod  # the import system binds a submodule to its package; sys.modules alone does not
 
 from .engine import (  # noqa: E402
     STANDARD_GRAVITY,
