@@ -19,7 +19,7 @@ case ${1:-} in
       exit 1
     fi
     study=${STUDY:-scenarios/study/study_rain.sweep.yaml}
-    points=$(python3 -c 'import sys; from warpdem.sweep.spec import load_sweep; print(" ".join(load_sweep(sys.argv[1], validate=False).names))' "$study") \
+    points=$(python3 -m warpdem.sweep.spec "$study") \
       || { echo "device_tree.sh: cannot list the points of $study (run it with warpdem's environment active: . .venv/bin/activate)" >&2; exit 1; }
     files=("$@")
     for name in $points; do [ -f "results/$name.h5" ] && files+=("results/$name.h5"); done

@@ -121,7 +121,7 @@ for part in "$@"; do
       # `device_tree.sh slim` keeps) count as complete in a fresh /tmp/study, so that the sweep
       # goes on with the next point instead of running a finished one again
       mkdir -p /tmp/study
-      for name in $(python3 -c 'import sys; from warpdem.sweep.spec import load_sweep; print(" ".join(load_sweep(sys.argv[1], validate=False).names))' "$study"); do
+      for name in $(python3 -m warpdem.sweep.spec "$study"); do
         [ -f "results/$name.h5" ] && [ ! -f "/tmp/study/$name.h5" ] || continue
         python3 -m warpdem info "results/$name.h5" 2>/dev/null | grep -q "status: complete" \
           && cp "results/$name.h5" /tmp/study/ && echo "study: $name complete (results/$name.h5)"
@@ -145,7 +145,7 @@ for part in "$@"; do
       # snapshots: the first-half-turn window analysed first when the point has passed it, since
       # its snapshots stay behind); the manifests, with PACK_FROM=0 (the default) the reduced
       # outputs, and the parts from PACK_FROM on go into $OUT/travel, 7 files at most beside
-      # gpu.txt: run it alone in its call, and again with PACK_FROM=N (the next part) while parts are left
+      # gpu.txt and 64 MiB in all: run it alone in its call, and again with PACK_FROM=N (the next part) while parts are left
       # (part numbers count within a point: with one GPU worker, one point is paused at a time)
       for ck in /tmp/study/*.h5.ckpt; do
         [ -f "$ck" ] || continue
@@ -167,9 +167,14 @@ for part in "$@"; do
       if [ "$from" = 0 ]; then
         for f in /tmp/pack/*.h5; do [ -f "$f" ] && cp "$f" "$OUT/travel/" && room=$((room - 1)); done
       fi
+      # what comes back: 8 files, 64 MiB together
+      # what comes back: 8 files, 64 MiB together; the parts sent are consecutive, so that
+      # PACK_FROM=last+1 takes up the rest
       for f in /tmp/pack/*.part-*; do
         [ -f "$f" ] || continue
-        k=$((10#${f##*.part-})); { [ $k -lt $from ] || [ $sent -ge $room ]; } && continue
+        k=$((10#${f##*.part-})); [ $k -lt $from ] && continue
+        used=$(du -sb "$OUT" | cut -f1); size=$(stat -c %s "$f")
+        { [ $sent -ge $room ] || [ $((used + size)) -gt $((64 * 1048576 - 65536)) ]; } && break
         sent=$((sent + 1)); cp "$f" "$OUT/travel/"; last=$k
       done
       ls -la "$OUT/travel"

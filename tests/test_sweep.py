@@ -12,6 +12,7 @@ import json
 import os
 import re
 import subprocess
+import sys
 import time
 
 import h5py
@@ -307,6 +308,14 @@ FORMER = [
     "study_loose_E50MPa_h1L", "study_loose_E50MPa_h2L", "study_loose_E50MPa_h3.9L", "study_loose_E5MPa_h1L",
     "study_loose_E5MPa_h2L", "study_loose_E5MPa_h3.9L",
 ]  # fmt: skip
+
+
+def test_the_scripts_list_a_sweeps_points_in_its_order():
+    # bench/device_tree.sh and bench/gpu_session.sh read the study's point names this way
+    path = os.path.join(STUDY, "study_rain.sweep.yaml")
+    r = subprocess.run([sys.executable, "-m", "warpdem.sweep.spec", path], capture_output=True, text=True, timeout=60, check=True)
+    assert r.stdout.split() == load_sweep(path).names
+    assert r.stdout.split()[:2] == ["rain_E150MPa_h1L", "rain_E150MPa_h3.9L"]
 
 
 def test_study_sweeps_make_the_former_study_scenarios():

@@ -29,6 +29,7 @@ import itertools
 import os
 import re
 import shutil
+import sys
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -425,3 +426,7 @@ def expand(spec: dict, sweep_path: str | None = None, validate: bool = True) -> 
 def load_sweep(path: str, validate: bool = True) -> Sweep:
     """Read, expand and validate a sweep file (raises SweepError listing every problem)."""
     return expand(load(path), path, validate=validate)
+
+
+if __name__ == "__main__":  # for shell scripts: python -m warpdem.sweep.spec FILE prints its points' names
+    print(" ".join(load_sweep(sys.argv[1], validate=False).names))
