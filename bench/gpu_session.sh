@@ -167,7 +167,6 @@ for part in "$@"; do
       if [ "$from" = 0 ]; then
         for f in /tmp/pack/*.h5; do [ -f "$f" ] && cp "$f" "$OUT/travel/" && room=$((room - 1)); done
       fi
-      # what comes back: 8 files, 64 MiB together
       # what comes back: 8 files, 64 MiB together; the parts sent are consecutive, so that
       # PACK_FROM=last+1 takes up the rest
       for f in /tmp/pack/*.part-*; do
