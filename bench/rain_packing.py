@@ -70,8 +70,9 @@ def rain_column(args, rise: float, v0: float, fall: float, log=print) -> dict:
         insertion=sched,
     )
     t0 = time.perf_counter()
-    last = int(sched.steps.max())
-    landed = last + int(math.ceil(1.1 * rain.fall_time(s.z_top, v0) / dt))
+    last = sched.last_step
+    fall_time = rain.fall_time(s.z_top, v0)
+    landed = last + int(math.ceil(1.1 * fall_time / dt))
     while sim.step_count < landed:
         sim.run(min(20000, landed - sim.step_count))
         inside = args.beads - sim.parked_count()
@@ -80,9 +81,9 @@ def rain_column(args, rise: float, v0: float, fall: float, log=print) -> dict:
         sim.set_pair(0, 0, mu=args.mu)  # material 0: the beads (`column`)
     m = DENSITY * v_bead
     settled = False
-    while sim.time < last * dt + rain.fall_time(s.z_top, v0) + args.settle:
+    while sim.time < last * dt + fall_time + args.settle:
         sim.run(1000)
-        if sim.diagnostics()["kinetic_energy"] / args.beads < 1e-6 * m * 9.81 * d:
+        if sim.diagnostics()["kinetic_energy"] / args.beads < 1e-6 * m * wd.STANDARD_GRAVITY * d:
             settled = True
             break
     sim.end_insertion()
@@ -94,7 +95,7 @@ def rain_column(args, rise: float, v0: float, fall: float, log=print) -> dict:
         rain_rate=rate,
         rain_velocity=v0,
         fall=fall,
-        impact_speed_at_floor=math.sqrt(v0 * v0 + 2 * 9.81 * s.z_bot),
+        impact_speed_at_floor=math.sqrt(v0 * v0 + 2 * wd.STANDARD_GRAVITY * s.z_bot),
         beads=args.beads,
         width_over_d=args.width,
         E=args.E,
@@ -106,7 +107,7 @@ def rain_column(args, rise: float, v0: float, fall: float, log=print) -> dict:
         slab_fraction=s.fraction,
         free_surface=zs,
         packing_fraction=phi,
-        packing_fraction_global=args.beads * v_bead / (math.pi * R**2 * zs),
+        packing_fraction_global=measure.global_packing_fraction(args.beads, zs, d, R, 0.0, 0.0),
         settled=settled,
         simulated_time=sim.time,
         wall_seconds=time.perf_counter() - t0,
