@@ -643,3 +643,13 @@ def test_full_disk_is_a_run_failure_with_status(small_run, tmp_path, capsys, mon
     assert os.path.exists(out + ".ckpt")
     with h5py.File(out, "r") as h:
         assert h.attrs["status"].startswith("failed: OSError") and "No space left" in h.attrs["status"]
+
+
+def test_analyze_without_pyvista_writes_the_analysis_and_says_no_vti(small_run, tmp_path, capsys, monkeypatch):
+    out = _copy_run(small_run, tmp_path)
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # import pyvista now raises ImportError
+    assert main(["analyze", out, "--grid", "2x2x4", "--window", "0:0.3"]) == 0
+    assert "no .vti file" in capsys.readouterr().err
+    with h5py.File(out, "r") as h:
+        assert "axis_profile" in h["analysis/turns_0_0.3_rotating"]
+    assert not list(tmp_path.glob("*.vti"))

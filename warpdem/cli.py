@@ -205,7 +205,17 @@ def _analyze(args) -> int:
             status = h.attrs.get("status")
         if status not in (None, "complete"):
             print(f"warning: {args.file} has status {status!r}: the analysis covers the snapshots so far", file=sys.stderr)
-        analyze(args.file, args.window, args.frame, parse_grid(args.grid), args.radius, device=args.device)
+        # the .vti is a ParaView copy of the fields the file already holds: without pyvista the
+        # analysis is written all the same, and the note says how to get the copy
+        try:
+            import pyvista  # noqa: F401, PLC0415  (optional: the viz extra)
+
+            vti = True
+        except ImportError:
+            vti = False
+        analyze(args.file, args.window, args.frame, parse_grid(args.grid), args.radius, device=args.device, vti=vti)
+        if not vti:
+            print("note: no .vti file for ParaView written: it needs pyvista (pip install warpdem[viz])", file=sys.stderr)
     except (ConfigError, SimulationError):
         raise
     except (OSError, KeyError, ValueError) as exc:
