@@ -245,6 +245,20 @@ def test_failed_point_is_reported_with_its_log(tmp_path):
     assert r["state"] == "deferred" and open(paths["log"]).read().count(" start broken ") == 1
 
 
+def test_progress_counts_points_not_started_apart_from_paused_ones():
+    """A point deferred for lack of --max-wall has no checkpoint; the line must not call it paused."""
+    from warpdem.sweep.run import Progress  # noqa: PLC0415
+
+    p = Progress(total=5, slots=1, log=print)
+    for state in ("complete", "paused", "deferred", "deferred"):
+        p.add({"state": state, "wall": 10.0, "skipped": state == "deferred"})
+    line = p.line(running=0)
+    assert "1/5 complete, 0 running, 1 queued, 0 failed, 1 paused, 2 not started (" in line
+    p = Progress(total=2, slots=1, log=print)
+    p.add({"state": "interrupted", "wall": 1.0})
+    assert "0 failed, 1 paused (" in p.line(running=1)
+
+
 def test_names_grid_zip_points_and_aliases():
     spec = {
         "base": {k: v for k, v in yaml.safe_load(open(TINY)).items() if k != "name"},

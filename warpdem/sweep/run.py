@@ -263,9 +263,11 @@ class Progress:
         if left and self.walls:
             mean = sum(self.walls) / len(self.walls)
             eta = f", ETA {_fmt_s(mean * -(-left // self.slots))}"
+        # points left for lack of --max-wall have no checkpoint: they are counted apart
+        deferred = f", {c['deferred']} not started" if c["deferred"] else ""
         return (
             f"sweep: {c['complete']}/{self.total} complete, {running} running, {queued} queued, "
-            f"{c['failed']} failed, {c['paused'] + c['interrupted'] + c['deferred']} paused "
+            f"{c['failed']} failed, {c['paused'] + c['interrupted']} paused{deferred} "
             f"({_fmt_s(time.time() - self.t0)} elapsed{eta})"
         )
 
