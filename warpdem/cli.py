@@ -196,6 +196,7 @@ def _plot(args) -> int:
 
 def _analyze(args) -> int:
     from warpdem.analysis.fields import analyze, parse_grid  # noqa: PLC0415  (loads h5py: only when a command runs)
+    from warpdem.io import vtk  # noqa: PLC0415  (only when analyze runs)
     from warpdem.io.output import open_output  # noqa: PLC0415  (idem)
 
     if not os.path.isfile(args.file):
@@ -207,12 +208,7 @@ def _analyze(args) -> int:
             print(f"warning: {args.file} has status {status!r}: the analysis covers the snapshots so far", file=sys.stderr)
         # the .vti is a ParaView copy of the fields the file already holds: without pyvista the
         # analysis is written all the same, and the note says how to get the copy
-        try:
-            import pyvista  # noqa: F401, PLC0415  (optional: the viz extra)
-
-            vti = True
-        except ImportError:
-            vti = False
+        vti = vtk.available()
         analyze(args.file, args.window, args.frame, parse_grid(args.grid), args.radius, device=args.device, vti=vti)
         if not vti:
             print("note: no .vti file for ParaView written: it needs pyvista (pip install warpdem[viz])", file=sys.stderr)

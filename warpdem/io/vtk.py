@@ -14,9 +14,18 @@ import os
 
 import numpy as np
 
-__all__ = ["write_particles_vtp", "write_mesh_vtp", "write_image_vti"]
+__all__ = ["available", "write_particles_vtp", "write_mesh_vtp", "write_image_vti"]
 
 _RESERVED_PARTICLE_NAMES = ("radius", "velocity", "angular_velocity", "id")
+
+
+def available() -> bool:
+    """Whether the writers can run here (pyvista imports)."""
+    try:
+        _pyvista()
+    except ModuleNotFoundError:
+        return False
+    return True
 
 
 def _pyvista():
