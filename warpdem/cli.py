@@ -197,7 +197,7 @@ def _plot(args) -> int:
 def _analyze(args) -> int:
     from warpdem.analysis.fields import analyze, parse_grid  # noqa: PLC0415  (loads h5py: only when a command runs)
     from warpdem.io import vtk  # noqa: PLC0415  (only when analyze runs)
-    from warpdem.io.output import open_output  # noqa: PLC0415  (idem)
+    from warpdem.io.output import open_output  # noqa: PLC0415  (loads h5py)
 
     if not os.path.isfile(args.file):
         raise ConfigError([f"{args.file!r}: does not exist"])
