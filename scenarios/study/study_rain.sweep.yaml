@@ -7,7 +7,9 @@
 # points run in the order listed: the two ends h/L 1 and 3.9 at 150 MPa, which decide the
 # depth question; then the controls, which say what moves it (the rained ends depend on
 # depth, and their side wall carries 2.5 % of the weight above the deep stirrer against the
-# loose lattice pour's 46 %); then the middle depths and the 1.5 GPa ends.
+# loose lattice pour's 46 %); then the 1.5 GPa ends, which test the third suspect, the
+# stiffness (the paper's Figs. 2b and 4-7 are at 1.5 GPa), and last the middle depths, which
+# give the shape of a depth dependence the ends have already shown.
 #
 # Points (the stationary drag is the mean over the last stationary_turns turns):
 #   rain_E150MPa_h{1,3.9,2,3}L    150 MPa (E* = 4.1e6), 6 turns = the paper's 12 s, last 2 turns
@@ -34,10 +36,10 @@ base:
   # a rigid stirrer driven at a set speed can pinch a bead transiently beyond the 0.1 d default
   engine: {check_every: 500, max_overlap_fraction: 0.3}
 zip:
-  name: [rain_E150MPa_h1L, rain_E150MPa_h3.9L, rain_wallmu_E150MPa_h3.9L, rain_wallmu_E150MPa_h1L, lattice_E150MPa_h3.9L, lattice_E150MPa_h1L, rain_E150MPa_h2L, rain_E150MPa_h3L, rain_E1.5GPa_h1L, rain_E1.5GPa_h3.9L]
-  beads.E:                        [1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+9, 1.5e+9]
-  stirrer.depth_over_L:           [1, 3.9, 3.9, 1, 3.9, 1, 2, 3, 1, 3.9]
-  stirrer.turns:                  [6, 6, 3, 3, 3, 3, 6, 6, 2, 2]
-  output.stationary_turns:        [2, 2, 1, 1, 1, 1, 2, 2, 1, 1]
+  name: [rain_E150MPa_h1L, rain_E150MPa_h3.9L, rain_wallmu_E150MPa_h3.9L, rain_wallmu_E150MPa_h1L, lattice_E150MPa_h3.9L, lattice_E150MPa_h1L, rain_E1.5GPa_h1L, rain_E1.5GPa_h3.9L, rain_E150MPa_h2L, rain_E150MPa_h3L]
+  beads.E:                        [1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+8, 1.5e+9, 1.5e+9, 1.5e+8, 1.5e+8]
+  stirrer.depth_over_L:           [1, 3.9, 3.9, 1, 3.9, 1, 1, 3.9, 2, 3]
+  stirrer.turns:                  [6, 6, 3, 3, 3, 3, 2, 2, 6, 6]
+  output.stationary_turns:        [2, 2, 1, 1, 1, 1, 1, 1, 2, 2]
   fill.method:                    [rain, rain, rain, rain, lattice, lattice, rain, rain, rain, rain]
   fill.side_wall_mu_during_fill:  [0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
