@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from warpdem.analysis import notebook_data, profiles, runfile, tables
-from warpdem.analysis.fields import analyze, local_minimum_above
+from warpdem.analysis.fields import analyze, level_pressure, local_minimum_above
 from warpdem.cli import main
 from warpdem.engine import STANDARD_GRAVITY
 from warpdem.engine.mesh import capped_cylinder
@@ -498,3 +498,42 @@ def test_a_hydrostatic_axis_is_one_of_hydrostatic(run_file, tmp_path):
     assert b["pressure_above_stirrer_of_hydrostatic"] == pytest.approx(1.0, rel=1e-12)
     assert b["z_above_stirrer_over_L"] == pytest.approx((z[first] - za) / L, rel=1e-12)
     assert b["z_above_stirrer_over_L"] > 0.5 * D / L + 0.3
+
+
+def test_level_pressure_is_the_mean_of_the_valid_points_at_the_stirrers_level(run_file, tmp_path):
+    # level_pressure: the mean over the valid grid points within R of the disc the stirrer
+    # sweeps (r <= L/2 + R, |z - z_axis| <= D/2 + R). With P0 there, 100 P0 everywhere else and
+    # 1e4 P0 at the points of that disc marked invalid, the mean is P0; bubble_table gives it in
+    # rho_g g L and as a fraction of phi rho_g g (z_surface - z_axis), and
+    # drag_over_level_pressure = the stationary drag / it
+    src = run_file["path"]
+    r = run_file["scn"]
+    za, L, D = r["derived"]["axis_height"], r["stirrer"]["length"], r["stirrer"]["diameter"]
+    with h5py.File(src) as h:
+        g = h["analysis/stationary_rotating"]
+        pts, radius = g["points"][:], float(g.attrs["radius"])
+        stored = (g["pressure"][:], g["valid"][:].astype(bool))
+        assert g.attrs["pressure_at_stirrer_level"] == level_pressure(pts, *stored, za, L, D, radius)
+    near = (np.hypot(pts[:, 0], pts[:, 1]) <= 0.5 * L + radius) & (np.abs(pts[:, 2] - za) <= 0.5 * D + radius)
+    assert near.sum() >= 3
+    p0 = 1234.5
+    valid = np.ones(len(pts), dtype=bool)
+    valid[np.nonzero(near)[0][0]] = False
+    p = np.where(near, p0, 100.0 * p0)
+    p[~valid] = 1e4 * p0
+    assert level_pressure(pts, p, valid, za, L, D, radius) == pytest.approx(p0, rel=1e-12)
+    assert math.isnan(level_pressure(pts, p, valid & ~near, za, L, D, radius))
+    path = str(tmp_path / "level.h5")
+    shutil.copy(src, path)
+    with h5py.File(path, "a") as h:
+        g = h["analysis/stationary_rotating"]
+        g["pressure"][...] = p
+        g["valid"][...] = valid
+        scale, drag = g.attrs["pressure_scale_rho_g_L"], h.attrs["drag_stationary_dimensionless"]
+        h.attrs["packing_fraction"] = phi = 0.6
+        zs = float(h.attrs["free_surface_height"])
+    (b,) = tables.bubble_table([path]).to_dict("records")
+    assert b["pressure_at_stirrer_level_dimensionless"] == pytest.approx(p0 / scale, rel=1e-12)
+    assert b["pressure_at_stirrer_level_of_hydrostatic"] == pytest.approx(p0 / (phi * scale * (zs - za) / L), rel=1e-12)
+    assert b["drag_dimensionless"] == drag
+    assert b["drag_over_level_pressure"] == pytest.approx(drag * scale / p0, rel=1e-12)

@@ -10,8 +10,8 @@ on the grid (warpdem.analysis.coarse) and averaged. Written to `analysis/<window
 file (never touching the simulation groups): stress [Pa], pressure [Pa], volume fraction,
 validity mask, principal stresses and directions, the pressure and volume-fraction profiles
 along the central vertical axis, z_drop (the pressure minimum above the stirrer), the pressure
-just above the stirrer, and the fraction of the weight of the beads above the stirrer axis that
-the container walls carry.
+just above the stirrer and the mean pressure at its level (`level_pressure`), and the fraction
+of the weight of the beads above the stirrer axis that the container walls carry.
 """
 
 from __future__ import annotations
@@ -95,6 +95,17 @@ def first_above_stirrer(z, valid, axis_height, D) -> int:
     return int(above[0]) if len(above) else -1
 
 
+def level_pressure(points, pressure, valid, axis_height, L, D, R) -> float:
+    """The mean pressure [Pa] at the stirrer's level: over the valid grid `points` [m] within
+    the coarse-graining radius R [m] of the disc the stirrer sweeps (radius L/2 about the
+    vertical axis, thickness D, centred at axis_height [m]): r <= L/2 + R and
+    |z - axis_height| <= D/2 + R. The points inside the stirrer are not valid (the
+    coarse-graining's coverage); NaN if no point is left."""
+    r = np.hypot(points[:, 0], points[:, 1])
+    near = valid & (r <= 0.5 * L + R) & (np.abs(points[:, 2] - axis_height) <= 0.5 * D + R)
+    return float(np.mean(pressure[near])) if near.any() else float("nan")
+
+
 def _frame(x, contacts, stirrer_vertices, angle, rotating):
     if not rotating:
         return x, contacts, stirrer_vertices
@@ -173,6 +184,7 @@ def analyze(
         zd = z_drop(zline, Pl, vl, za, D, zs, R)
         k = first_above_stirrer(zline, vl, za, D)
         p_cyl = float(Pl[k]) if k >= 0 else float("nan")
+        p_level = level_pressure(grid.points, P[:ng], valid[:ng], za, L, D, R)
         out = {
             "window": wname,
             "frame": frame,
@@ -184,6 +196,7 @@ def analyze(
             "bubble_size": zd - za,
             "bubble_size_over_L": (zd - za) / L,
             "pressure_above_stirrer": p_cyl,
+            "pressure_at_stirrer_level": p_level,
             "pressure_scale_rho_g_L": pressure_scale(scn),
             "wall_weight_fraction": float(np.nanmean(wall_fraction)),
         }
@@ -231,7 +244,8 @@ def analyze(
     log(
         f"{path}: analysis/{wname}_{frame} from {n} snapshots ({t0:g}-{t1:g} turns), R = {R:.4g} m: "
         f"{drop}, pressure above the stirrer "
-        f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), walls carry {out['wall_weight_fraction']:.1%} "
-        f"of the weight above the axis"
+        f"{p_cyl:.4g} Pa ({p_cyl / out['pressure_scale_rho_g_L']:.3g} rho_g g L), at its level "
+        f"{p_level:.4g} Pa ({p_level / out['pressure_scale_rho_g_L']:.3g} rho_g g L), "
+        f"walls carry {out['wall_weight_fraction']:.1%} of the weight above the axis"
     )
     return out

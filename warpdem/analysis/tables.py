@@ -51,7 +51,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from warpdem.analysis.fields import first_above_stirrer
+from warpdem.analysis.fields import first_above_stirrer, level_pressure
 from warpdem.analysis.fields import z_drop as find_z_drop
 from warpdem.analysis.runfile import (
     FIRST,
@@ -459,9 +459,15 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
     the axis profile above the stirrer (z_above_stirrer_over_L above the axis),
     pressure_above_stirrer_of_hydrostatic = P / (phi rho_g g (z_surface - z)) with the bulk
     packing fraction phi (the weight of the column above that point, pressure 1 when no wall or
-    arch carries any of it), wall_weight_fraction, snapshots, pour. z_drop is found in the stored
+    arch carries any of it), pressure_at_stirrer_level_dimensionless = P / (rho_g g L) averaged
+    at the stirrer's level (warpdem.analysis.fields.level_pressure, on the group's stored grid),
+    pressure_at_stirrer_level_of_hydrostatic = that over phi rho_g g (z_surface - z_axis),
+    drag_dimensionless (the run's drag over the group's window when it is the first half turn or
+    the stationary window, else NaN) and drag_over_level_pressure = drag_dimensionless /
+    pressure_at_stirrer_level_dimensionless (F / (P L D) at that pressure),
+    wall_weight_fraction, snapshots, pour. z_drop is found in the stored
     axis profile by warpdem.analysis.fields.z_drop, not read from the group's attribute, so that
-    every file is read with the same rule."""
+    every file is read with the same rule; the level pressure likewise from the stored grid."""
     rows = []
     for p in paths:
         with open_run(p) as h:
@@ -477,6 +483,10 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
             z_p = float(z[k]) if k >= 0 else NAN
             zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
             p_dim = attr(g, "pressure_above_stirrer") / scale
+            grid = (g["points"][:], g["pressure"][:], g["valid"][:].astype(bool))
+            p_level = level_pressure(*grid, za, L, D, float(attr(g, "radius"))) / scale
+            window = str(attr(g, "window", ""))
+            drag = float(attr(h, f"drag_{window}_dimensionless")) if window in WINDOWS else NAN
             rows.append(
                 {
                     "name": scn["name"],
@@ -490,6 +500,10 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
                     "z_above_stirrer_over_L": (z_p - za) / L,
                     "pressure_above_stirrer_dimensionless": p_dim,
                     "pressure_above_stirrer_of_hydrostatic": p_dim / (attr(h, "packing_fraction") * (zs - z_p) / L),
+                    "pressure_at_stirrer_level_dimensionless": p_level,
+                    "pressure_at_stirrer_level_of_hydrostatic": p_level / (attr(h, "packing_fraction") * (zs - za) / L),
+                    "drag_dimensionless": drag,
+                    "drag_over_level_pressure": drag / p_level,
                     "wall_weight_fraction": attr(g, "wall_weight_fraction"),
                     "snapshots": attr(g, "snapshots", 0),
                     "pour": pour(scn),
