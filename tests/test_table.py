@@ -149,7 +149,7 @@ def test_what_each_figure_needs():
 
 
 def test_the_row_has_the_axis_profile_of_the_stationary_analysis():
-    # z_drop / L and the pressure just above the stirrer, P / (rho_g g L), of every analysed
+    # z_drop / L and the pressures just above the stirrer and at its level, P / (rho_g g L), of every analysed
     # file in results/ are those of the Fig. 6b table (tables.bubble_table), and files written
     # before fill.method existed are lattice pours (the rained ones are the rain_* points of
     # study_rain.sweep.yaml)
@@ -160,7 +160,8 @@ def test_the_row_has_the_axis_profile_of_the_stationary_analysis():
     for name, b in bubbles.iterrows():
         r = rows.loc[name]
         assert _same(r["z_drop_over_L"], b["z_drop_over_L"]), name
-        assert r["pressure_above_stirrer_dimensionless"] == pytest.approx(b["pressure_above_stirrer_dimensionless"], rel=1e-12)
+        for col in ("pressure_above_stirrer_dimensionless", "pressure_at_stirrer_level_dimensionless"):
+            assert r[col] == pytest.approx(b[col], rel=1e-12), (name, col)
     assert set(rows["fill_method"]) == {"lattice", "rain"}
     for name, method in rows["fill_method"].items():
         assert (method == "rain") == name.startswith("rain_"), name

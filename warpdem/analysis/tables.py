@@ -116,6 +116,7 @@ SUMMARY_COLUMNS = (
     "fill_method",
     "z_drop_over_L",
     "pressure_above_stirrer_dimensionless",
+    "pressure_at_stirrer_level_dimensionless",
 )
 # every column of a run's row (run_summary), in order
 RUN_COLUMNS = (
@@ -226,8 +227,9 @@ def run_summary(path) -> dict:
     ("rain", "frictionless" or "frictional", maybe + wall friction: see `pour`), mu_during_pour (the bead-bead friction of the
     pour), scale = rho_g g L^2 D [N], analysed (the file holds the first-half-turn and stationary
     analyses), the walls' share (wall_weight_fraction, side_wall_load_fraction: the module
-    docstring), fill_method (lattice or rain), z_drop_over_L and
-    pressure_above_stirrer_dimensionless = P / (rho_g g L) from the stationary analysis (NaN
+    docstring), fill_method (lattice or rain), z_drop_over_L,
+    pressure_above_stirrer_dimensionless = P / (rho_g g L) and
+    pressure_at_stirrer_level_dimensionless (`bubble_table`) from the stationary analysis (NaN
     without it), and for w in (drag_first_half_turn, drag_stationary): w [N] and w_dimensionless,
     w_dimensionless_bulk, w_spread [N] (the runner's summaries), w_std [N] and
     w_std_dimensionless (standard deviation over bins of w_std_bin turns, see the module
@@ -283,6 +285,7 @@ def _read_summary(h) -> dict:
         g = groups[STATIONARY]
         r["z_drop_over_L"] = _z_drop(h, scn, g) / st["length"]
         r["pressure_above_stirrer_dimensionless"] = attr(g, "pressure_above_stirrer") / pressure_scale(scn)
+        r["pressure_at_stirrer_level_dimensionless"] = _level_pressure(scn, g) / pressure_scale(scn)
     sel = windows(st["turns"], der["stationary_turns"], t)
     for w in WINDOWS:
         width = bin_width(w, der["stationary_turns"])
@@ -442,6 +445,14 @@ def field_reference(rows) -> pd.Series:
     return stiff.iloc[best]
 
 
+def _level_pressure(scn, g) -> float:
+    """The mean pressure [Pa] at the stirrer's level of an analysis group, from its stored grid
+    (warpdem.analysis.fields.level_pressure)."""
+    L, D = scn["stirrer"]["length"], scn["stirrer"]["diameter"]
+    grid = (g["points"][:], g["pressure"][:], g["valid"][:].astype(bool))
+    return level_pressure(*grid, scn["derived"]["axis_height"], L, D, float(attr(g, "radius")))
+
+
 def _z_drop(h, scn, g) -> float:
     """z_drop [m] of an analysis group's axis profile (warpdem.analysis.fields.z_drop; NaN
     without a pressure minimum above the stirrer)."""
@@ -483,8 +494,7 @@ def bubble_table(paths, group: str = STATIONARY) -> pd.DataFrame:
             z_p = float(z[k]) if k >= 0 else NAN
             zs = float(attr(h, "free_surface_height", scn["container"]["height"]))
             p_dim = attr(g, "pressure_above_stirrer") / scale
-            grid = (g["points"][:], g["pressure"][:], g["valid"][:].astype(bool))
-            p_level = level_pressure(*grid, za, L, D, float(attr(g, "radius"))) / scale
+            p_level = _level_pressure(scn, g) / scale
             window = str(attr(g, "window", ""))
             drag = float(attr(h, f"drag_{window}_dimensionless")) if window in WINDOWS else NAN
             rows.append(
